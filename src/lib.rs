@@ -1,0 +1,33 @@
+//! uavdiag: onboard, real-time sensor-fault diagnosis for multicopters.
+//!
+//! Data flows one way:
+//! link → [`telemetry`] (extract, resample, window) → [`model`] (STDGCN) →
+//! [`diagnosis`] (decide, report) → link. The same extraction and resampling
+//! feed training ([`dataset`], [`train`]) from the simulator ([`sim`]) and
+//! from real logs, so what is trained is what runs.
+
+pub mod classes;
+pub mod series;
+pub mod variables;
+
+// The network and its graph.
+pub mod graph;
+pub mod model;
+
+// Flight data.
+pub mod faults;
+pub mod sim;
+pub mod telemetry;
+
+// Training and evaluation.
+pub mod dataset;
+pub mod train;
+
+// The daemon.
+pub mod config;
+pub mod daemon;
+pub mod diagnosis;
+pub mod link;
+
+pub mod logging;
+pub mod plot;
