@@ -8,6 +8,7 @@
 
 pub mod classes;
 pub mod series;
+pub mod series_csv;
 pub mod variables;
 
 // The network and its graph.
