@@ -17,10 +17,14 @@ struct Cli {
 enum Command {
     // Each subcommand's arguments and body live in its own module; add one
     // line here per subcommand.
+    /// Draw a flight CSV as PNG: 16 panels, injected faults shaded.
+    Plot(uavdiag::plot::PlotArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     uavdiag::logging::init();
     let cli = Cli::parse();
-    match cli.command {}
+    match cli.command {
+        Command::Plot(args) => uavdiag::plot::run_cli(args),
+    }
 }
