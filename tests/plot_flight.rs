@@ -4,8 +4,9 @@
 mod plot_support;
 
 use plot_support::{flight, out_dir, over_white, with_bias, Png};
-use uavdiag::plot::palette::{FAULT_SHADE, GAP_SHADE, TRUTH};
+use uavdiag::plot::palette::{FAULT_SHADE, GAP_MARK, GAP_SHADE, TRUTH};
 use uavdiag::plot::{plot_flight, ShadedSpan, FLIGHT_SIZE};
+use uavdiag::series::FlightSeries;
 use uavdiag::variables::Var;
 
 fn rgb(c: plotters::style::RGBColor) -> (u8, u8, u8) {
@@ -92,6 +93,29 @@ fn the_shading_lands_on_the_faulted_variables_row() {
         let width = xs.iter().max().unwrap() - xs.iter().min().unwrap();
         assert!((50..120).contains(&width), "{var}: shaded {width} px wide");
     }
+}
+
+#[test]
+fn a_gap_narrower_than_a_pixel_still_shows() {
+    let dir = out_dir("flight_long");
+    // 1000 s at 10 Hz with one invalid tick: 0.1 s is 0.04 px of a panel.
+    let base = flight();
+    let n = 10_000;
+    let mut f = FlightSeries {
+        samples: (0..n).map(|i| base.samples[i % base.len()]).collect(),
+        valid: vec![true; n],
+        ..base
+    };
+    let mark = [GAP_MARK.0, GAP_MARK.1, GAP_MARK.2];
+    let path = dir.join("no_gap.png");
+    plot_flight(&f, &[], None, &path).unwrap();
+    assert_eq!(Png::read(&path).count(mark, 0), 0);
+    f.valid[5_000] = false;
+    let path = dir.join("one_gap.png");
+    plot_flight(&f, &[], None, &path).unwrap();
+    let marks = Png::read(&path).find(mark, 0);
+    // A mark on each of the 16 panels, in the middle of its time axis.
+    assert!(marks.len() >= 16 * 2 * 4, "{} gap-mark pixels", marks.len());
 }
 
 #[test]

@@ -8,8 +8,9 @@ use anyhow::{bail, Result};
 use plotters::prelude::*;
 
 use super::canvas::{bold, pretty_unit, render_png, text, thick_line, Area, Chart};
-use super::palette::{FAULT_SHADE, GAP_SHADE, GRID, INK, SIGNAL, TRUTH};
+use super::palette::{FAULT_SHADE, GAP_MARK, GAP_SHADE, GRID, INK, SIGNAL, TRUTH};
 use super::scale::{padded_range, runs, tick_label, time_range};
+use super::shading::{self, FAULT_ALPHA};
 use super::span::{check_spans, ShadedSpan};
 use crate::series::FlightSeries;
 use crate::variables::Var;
@@ -161,38 +162,14 @@ fn draw_panel(
     }
     mesh.draw()?;
 
-    // Shading first, lines over it.
-    let clamp_x = |t: f64| t.clamp(x.start, x.end);
-    let half = 0.5 / series.rate_hz;
-    for gap in runs(&series.valid, false) {
-        let (a, b) = (
-            series.time_of(gap.start) - half,
-            series.time_of(gap.end - 1) + half,
-        );
-        chart.draw_series(std::iter::once(Rectangle::new(
-            [(clamp_x(a), y.start), (clamp_x(b), y.end)],
-            GAP_SHADE.filled(),
-        )))?;
-    }
-    for s in spans {
-        let (a, b) = (clamp_x(s.start_s), clamp_x(s.end_s));
-        chart.draw_series(std::iter::once(Rectangle::new(
-            [(a, y.start), (b, y.end)],
-            FAULT_SHADE.mix(0.55).filled(),
-        )))?;
-        chart.draw_series(std::iter::once(
-            EmptyElement::at((a, y.end))
-                + Text::new(
-                    s.label.clone(),
-                    (4, 3),
-                    text(13).color(&RGBColor(150, 60, 0)),
-                ),
-        ))?;
-    }
+    // Shading first, lines over it, gap marks over the lines.
+    shading::gaps_behind(&mut chart, series, &x, &y)?;
+    shading::faults(&mut chart, spans.iter().copied(), &x, &y, true)?;
     if let (Some(t), Some(col)) = (truth, &truth_col) {
         draw_line(&mut chart, t, col, TRUTH, false)?;
     }
     draw_line(&mut chart, series, &signal, SIGNAL, true)?;
+    shading::gaps_rug(&mut chart, series, &x, &y)?;
     if series.valid.iter().all(|ok| !ok) {
         chart.draw_series(std::iter::once(Text::new(
             "no valid tick",
@@ -286,7 +263,7 @@ fn draw_info(area: &Area, s: &FlightSeries, faults: &[ShadedSpan], has_truth: bo
         swatch(y, "injected fault", &|y| {
             area.draw(&Rectangle::new(
                 [(0, y), (36, y + 16)],
-                FAULT_SHADE.mix(0.55).filled(),
+                FAULT_SHADE.mix(FAULT_ALPHA).filled(),
             ))?;
             Ok(())
         })?;
@@ -295,6 +272,10 @@ fn draw_info(area: &Area, s: &FlightSeries, faults: &[ShadedSpan], has_truth: bo
     if gaps > 0 {
         swatch(y, "invalid tick (gap)", &|y| {
             area.draw(&Rectangle::new([(0, y), (36, y + 16)], GAP_SHADE.filled()))?;
+            area.draw(&Rectangle::new(
+                [(0, y + 13), (36, y + 16)],
+                GAP_MARK.filled(),
+            ))?;
             Ok(())
         })?;
         y += 24;

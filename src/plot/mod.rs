@@ -13,6 +13,7 @@ mod curves;
 mod flight;
 pub mod palette;
 mod scale;
+mod shading;
 mod span;
 mod timeline;
 

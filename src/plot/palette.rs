@@ -11,8 +11,11 @@ pub const SIGNAL: RGBColor = RGBColor(31, 119, 180);
 pub const TRUTH: RGBColor = RGBColor(40, 40, 40);
 /// Shading of an injected fault.
 pub const FAULT_SHADE: RGBColor = RGBColor(255, 187, 120);
-/// Shading of invalid ticks (telemetry gaps).
+/// Text naming an injected fault.
+pub const FAULT_LABEL: RGBColor = RGBColor(150, 60, 0);
+/// Shading of invalid ticks (telemetry gaps), and their mark on the axis.
 pub const GAP_SHADE: RGBColor = RGBColor(205, 205, 205);
+pub const GAP_MARK: RGBColor = RGBColor(90, 90, 104);
 /// Text and axes.
 pub const INK: RGBColor = RGBColor(30, 30, 30);
 pub const GRID: RGBColor = RGBColor(230, 230, 230);

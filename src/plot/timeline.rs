@@ -9,9 +9,10 @@ use anyhow::{bail, Result};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::canvas::{bold, pretty_unit, render_png, text, thick_line, Area, Chart};
-use super::palette::{class_color, FAULT_SHADE, GAP_SHADE, GRID, INK, SIGNAL};
+use super::canvas::{bold, pretty_unit, render_png, text, thick_line, Area};
+use super::palette::{class_color, GRID, INK, SIGNAL};
 use super::scale::{padded_range, runs, tick_label, time_range};
+use super::shading;
 use super::span::{check_spans, ShadedSpan};
 use crate::classes::{FaultClass, N_CLASSES};
 use crate::series::FlightSeries;
@@ -161,20 +162,6 @@ fn key_vars(diagnoses: &[TimelineEntry], injected: &[ShadedSpan]) -> Vec<Var> {
     vars
 }
 
-fn shade(chart: &mut Chart, spans: &[ShadedSpan], x: &Range<f64>, y: &Range<f64>) -> Result<()> {
-    for s in spans {
-        let (a, b) = (
-            s.start_s.clamp(x.start, x.end),
-            s.end_s.clamp(x.start, x.end),
-        );
-        chart.draw_series(std::iter::once(Rectangle::new(
-            [(a, y.start), (b, y.end)],
-            FAULT_SHADE.mix(0.55).filled(),
-        )))?;
-    }
-    Ok(())
-}
-
 fn draw_var(
     area: &Area,
     s: &FlightSeries,
@@ -209,34 +196,19 @@ fn draw_var(
         .label_style(text(13).color(&INK))
         .axis_desc_style(text(14).color(&INK))
         .draw()?;
-    let half = 0.5 / s.rate_hz;
-    for gap in runs(&s.valid, false) {
-        let (a, b) = (s.time_of(gap.start) - half, s.time_of(gap.end - 1) + half);
-        chart.draw_series(std::iter::once(Rectangle::new(
-            [(a.max(x.start), y.start), (b.min(x.end), y.end)],
-            GAP_SHADE.filled(),
-        )))?;
-    }
-    let on_var: Vec<ShadedSpan> = injected
-        .iter()
-        .filter(|f| f.applies_to(var))
-        .cloned()
-        .collect();
-    shade(&mut chart, &on_var, &x, &y)?;
-    for f in &on_var {
-        chart.draw_series(std::iter::once(
-            EmptyElement::at((f.start_s.max(x.start), y.end))
-                + Text::new(
-                    f.label.clone(),
-                    (4, 3),
-                    text(13).color(&RGBColor(150, 60, 0)),
-                ),
-        ))?;
-    }
+    shading::gaps_behind(&mut chart, s, &x, &y)?;
+    shading::faults(
+        &mut chart,
+        injected.iter().filter(|f| f.applies_to(var)),
+        &x,
+        &y,
+        true,
+    )?;
     for run in runs(&s.valid, true) {
         let pts: Vec<(f64, f64)> = run.map(|i| (s.time_of(i), col[i] as f64)).collect();
         thick_line(&mut chart, &pts, SIGNAL)?;
     }
+    shading::gaps_rug(&mut chart, s, &x, &y)?;
     Ok(())
 }
 
@@ -269,7 +241,7 @@ fn draw_band(
         .x_label_formatter(&tick_label(x.end - x.start))
         .label_style(text(13).color(&INK))
         .draw()?;
-    shade(&mut chart, injected, &x, &y)?;
+    shading::faults(&mut chart, injected, &x, &y, false)?;
     // Healthy on top, then the faults in class order.
     let row = |c: FaultClass| (N_CLASSES - 1 - c.index()) as f64;
     for c in FaultClass::ALL {
@@ -333,7 +305,7 @@ fn draw_confidence(
         .label_style(text(13).color(&INK))
         .axis_desc_style(text(14).color(&INK))
         .draw()?;
-    shade(&mut chart, injected, &x, &y)?;
+    shading::faults(&mut chart, injected, &x, &y, false)?;
     let pts = diagnoses
         .iter()
         .filter(|d| d.t_s >= x.start && d.t_s <= x.end)
