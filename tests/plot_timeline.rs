@@ -98,5 +98,10 @@ fn bad_timelines_are_refused() {
     let mut d = diagnoses();
     d[3].confidence = f32::NAN;
     assert!(plot_timeline(&f, &d, &injected(), &path).is_err());
+    // Diagnoses on another clock (e.g. Unix time) shade nothing: refused.
+    let mut d = diagnoses();
+    d.iter_mut().for_each(|e| e.t_s += 1.7e9);
+    let e = plot_timeline(&f, &d, &injected(), &path).unwrap_err();
+    assert!(e.to_string().contains("outside the flight"), "{e}");
     assert!(!path.exists());
 }

@@ -8,10 +8,11 @@ use anyhow::{bail, Result};
 use plotters::prelude::*;
 
 use super::canvas::{bold, pretty_unit, render_png, text, thick_line, Area, Chart};
+use super::input::{check_series, check_spans, display_source};
 use super::palette::{FAULT_SHADE, GAP_MARK, GAP_SHADE, GRID, INK, SIGNAL, TRUTH};
 use super::scale::{padded_range, runs, tick_label, time_range};
 use super::shading::{self, FAULT_ALPHA};
-use super::span::{check_spans, ShadedSpan};
+use super::span::ShadedSpan;
 use crate::series::FlightSeries;
 use crate::variables::Var;
 
@@ -68,31 +69,6 @@ pub fn plot_flight(
     })
 }
 
-fn check_series(s: &FlightSeries, what: &str) -> Result<()> {
-    if s.is_empty() {
-        bail!("{what} '{}' has no samples", s.source);
-    }
-    if !(s.rate_hz.is_finite() && s.rate_hz > 0.0) {
-        bail!(
-            "{what} '{}' has rate {} Hz (must be positive)",
-            s.source,
-            s.rate_hz
-        );
-    }
-    if !s.t0_s.is_finite() {
-        bail!("{what} '{}' starts at t0 = {} s", s.source, s.t0_s);
-    }
-    if s.valid.len() != s.samples.len() {
-        bail!(
-            "{what} '{}' has {} samples but {} validity flags",
-            s.source,
-            s.samples.len(),
-            s.valid.len()
-        );
-    }
-    Ok(())
-}
-
 fn check_same_ticks(a: &FlightSeries, b: &FlightSeries) -> Result<()> {
     let tick = 1.0 / a.rate_hz;
     if a.len() != b.len() || a.rate_hz != b.rate_hz || (a.t0_s - b.t0_s).abs() > tick / 2.0 {
@@ -102,14 +78,6 @@ fn check_same_ticks(a: &FlightSeries, b: &FlightSeries) -> Result<()> {
         );
     }
     Ok(())
-}
-
-fn display_source(s: &FlightSeries) -> &str {
-    if s.source.is_empty() {
-        "(unnamed)"
-    } else {
-        &s.source
-    }
 }
 
 fn draw_panel(

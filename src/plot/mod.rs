@@ -11,6 +11,7 @@ mod cli;
 mod confusion;
 mod curves;
 mod flight;
+mod input;
 pub mod palette;
 mod scale;
 mod shading;

@@ -1,7 +1,5 @@
 //! A shaded time span: an injected fault (or any interval to point out).
 
-use anyhow::{bail, Result};
-
 use crate::variables::Var;
 
 /// An interval of vehicle time to shade, on one variable's panel or on all.
@@ -23,44 +21,6 @@ impl ShadedSpan {
     }
 }
 
-/// Reject spans that are malformed or lie wholly outside `[t_min, t_max]`
-/// (a span that shades nothing is almost always a time given on the wrong
-/// clock, and a silent figure would hide it).
-pub fn check_spans(spans: &[ShadedSpan], t_min: f64, t_max: f64) -> Result<()> {
-    for (i, s) in spans.iter().enumerate() {
-        let name = describe(i, s);
-        if !s.start_s.is_finite() || !s.end_s.is_finite() {
-            bail!(
-                "{name}: start and end must be finite, got {}..{}",
-                s.start_s,
-                s.end_s
-            );
-        }
-        if s.end_s < s.start_s {
-            bail!(
-                "{name}: ends ({} s) before it starts ({} s)",
-                s.end_s,
-                s.start_s
-            );
-        }
-        if s.end_s < t_min || s.start_s > t_max {
-            bail!(
-                "{name}: {}..{} s lies outside the flight ({t_min}..{t_max} s, vehicle time)",
-                s.start_s,
-                s.end_s
-            );
-        }
-    }
-    Ok(())
-}
-
-fn describe(i: usize, s: &ShadedSpan) -> String {
-    let on = s
-        .var
-        .map_or("all variables".to_string(), |v| v.name().to_string());
-    format!("shaded span {} ('{}' on {on})", i + 1, s.label)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -72,16 +32,6 @@ mod tests {
             end_s,
             label: "bias".into(),
         }
-    }
-
-    #[test]
-    fn spans_outside_the_flight_or_reversed_are_rejected() {
-        assert!(check_spans(&[span(1.0, 2.0), span(9.0, 12.0)], 0.0, 10.0).is_ok());
-        let e = check_spans(&[span(1.0, 2.0), span(11.0, 12.0)], 0.0, 10.0).unwrap_err();
-        assert!(e.to_string().contains("span 2"), "{e}");
-        assert!(e.to_string().contains("outside"), "{e}");
-        assert!(check_spans(&[span(3.0, 2.0)], 0.0, 10.0).is_err());
-        assert!(check_spans(&[span(f64::NAN, 2.0)], 0.0, 10.0).is_err());
     }
 
     #[test]

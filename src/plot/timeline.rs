@@ -10,10 +10,11 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::canvas::{bold, pretty_unit, render_png, text, thick_line, Area};
+use super::input::{check_series, check_spans, display_source};
 use super::palette::{class_color, GRID, INK, SIGNAL};
 use super::scale::{padded_range, runs, tick_label, time_range};
 use super::shading;
-use super::span::{check_spans, ShadedSpan};
+use super::span::ShadedSpan;
 use crate::classes::{FaultClass, N_CLASSES};
 use crate::series::FlightSeries;
 use crate::variables::Var;
@@ -49,22 +50,7 @@ pub fn plot_timeline(
     injected: &[ShadedSpan],
     path: impl AsRef<Path>,
 ) -> Result<()> {
-    if series.is_empty() || !(series.rate_hz.is_finite() && series.rate_hz > 0.0) {
-        bail!(
-            "flight '{}' has {} samples at {} Hz: nothing to plot",
-            series.source,
-            series.len(),
-            series.rate_hz
-        );
-    }
-    if series.valid.len() != series.len() {
-        bail!(
-            "flight '{}' has {} samples but {} validity flags",
-            series.source,
-            series.len(),
-            series.valid.len()
-        );
-    }
+    check_series(series, "flight")?;
     if diagnoses.is_empty() {
         bail!("no diagnoses to plot");
     }
@@ -90,13 +76,21 @@ pub fn plot_timeline(
     let t_last = series.time_of(series.len() - 1);
     check_spans(injected, series.t0_s - tick / 2.0, t_last + tick / 2.0)?;
     let x = time_range(series.t0_s, t_last, tick);
+    let (first, last) = (diagnoses[0].t_s, diagnoses[diagnoses.len() - 1].t_s);
+    if last < x.start - tick || first > x.end + tick {
+        bail!(
+            "diagnoses ({first}..{last} s) lie outside the flight ({}..{} s, vehicle time)",
+            x.start,
+            x.end
+        );
+    }
     let vars = key_vars(diagnoses, injected);
     let segments = segments(diagnoses, tick, x.end);
 
     render_png(path.as_ref(), TIMELINE_SIZE, |root| {
         let (title, body) = root.split_vertically(TITLE_H);
         title.titled(
-            &format!("Diagnosis timeline: {}", series.source),
+            &format!("Diagnosis timeline: {}", display_source(series)),
             bold(22).color(&INK),
         )?;
         let h = body.dim_in_pixel().1;
@@ -257,6 +251,9 @@ fn draw_band(
     for s in segments {
         let r = row(s.class);
         let (a, b) = (s.t.start.max(x.start), s.t.end.min(x.end));
+        if b <= a {
+            continue; // outside the flight
+        }
         chart.draw_series(std::iter::once(Rectangle::new(
             [(a, r + 0.15), (b, r + 0.85)],
             class_color(s.class).filled(),
