@@ -1,1 +1,719 @@
-//! (being written)
+//! The daemon's configuration: one TOML file (`config/uavdiag.toml` is the
+//! commented reference), validated as a whole, with command-line overrides.
+//!
+//! Every section refuses unknown keys, so a misspelt key is an error rather
+//! than a silently ignored setting. Validation errors name the key and the bad
+//! value: `decision.alarm_threshold: 1.7 is outside 0..1`.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+/// The whole configuration file.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub link: LinkConfig,
+    pub telemetry: TelemetryConfig,
+    pub model: ModelConfig,
+    pub decision: DecisionConfig,
+    pub report: ReportConfig,
+}
+
+/// `[link]`: how uavdiag reaches the autopilot and who it is on the link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// Connection string: `udpin:ADDR:PORT`, `udpout:ADDR:PORT`,
+    /// `tcpin:ADDR:PORT`, `tcpout:ADDR:PORT` or `serial:PATH:BAUD`.
+    pub url: String,
+    /// Our MAVLink system id: the autopilot's (learnt from its HEARTBEAT) or fixed.
+    pub system_id: SystemId,
+    /// Our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER).
+    pub component_id: u8,
+    /// The autopilot's component id (1 = MAV_COMP_ID_AUTOPILOT1).
+    pub autopilot_component: u8,
+    /// First delay before reconnecting a lost link, seconds.
+    pub reconnect_min_s: f64,
+    /// Longest delay between reconnection attempts, seconds (doubling from the minimum).
+    pub reconnect_max_s: f64,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        LinkConfig {
+            // ArduPilot SITL with MAVProxy (or mavlink-router) forwards to UDP 14550.
+            url: "udpin:0.0.0.0:14550".to_string(),
+            system_id: SystemId::Auto,
+            component_id: 191,
+            autopilot_component: 1,
+            reconnect_min_s: 0.5,
+            reconnect_max_s: 10.0,
+        }
+    }
+}
+
+/// Our system id: learnt from the autopilot, or fixed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SystemId {
+    /// The system id of the first autopilot HEARTBEAT seen on the link.
+    Auto,
+    /// A fixed system id, 1..=255; the autopilot is expected on the same system.
+    Fixed(u8),
+}
+
+impl SystemId {
+    fn parse_number(n: i64) -> Result<SystemId, String> {
+        match u8::try_from(n) {
+            Ok(id) if id >= 1 => Ok(SystemId::Fixed(id)),
+            _ => Err(format!("{n} is not \"auto\" or a system id in 1..255")),
+        }
+    }
+}
+
+impl FromStr for SystemId {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let t = s.trim();
+        if t.eq_ignore_ascii_case("auto") {
+            return Ok(SystemId::Auto);
+        }
+        match t.parse::<i64>() {
+            Ok(n) => SystemId::parse_number(n),
+            Err(_) => Err(format!("'{s}' is not \"auto\" or a system id in 1..255")),
+        }
+    }
+}
+
+impl fmt::Display for SystemId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SystemId::Auto => f.write_str("auto"),
+            SystemId::Fixed(id) => write!(f, "{id}"),
+        }
+    }
+}
+
+impl Serialize for SystemId {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            SystemId::Auto => s.serialize_str("auto"),
+            SystemId::Fixed(id) => s.serialize_u8(*id),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for SystemId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(i64),
+            Text(String),
+        }
+        let parsed = match Raw::deserialize(d)? {
+            Raw::Number(n) => SystemId::parse_number(n),
+            Raw::Text(s) => s.parse(),
+        };
+        parsed.map_err(serde::de::Error::custom)
+    }
+}
+
+/// Where the body rates come from (see ARCHITECTURE.md: the raw gyro by default).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum, Default,
+)]
+#[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
+pub enum GyroSource {
+    /// RAW_IMU xgyro.. (mrad/s) and xacc.. (milli-g): the first IMU, uncorrected.
+    #[default]
+    RawImu,
+    /// SCALED_IMU (first IMU).
+    ScaledImu,
+    /// SCALED_IMU2 (second IMU).
+    ScaledImu2,
+    /// SCALED_IMU3 (third IMU).
+    ScaledImu3,
+    /// HIGHRES_IMU (rad/s, m/s²); ArduPilot 4.5 does not stream it, 4.7 does.
+    HighresImu,
+    /// ATTITUDE rollspeed.. (EKF output; blind to a single gyro's faults).
+    Attitude,
+}
+
+impl GyroSource {
+    /// The IMU message to stream for this source: its gyro (and the same IMU's
+    /// accelerometer). With `attitude` the rates come from ATTITUDE, and the
+    /// accelerations still need RAW_IMU.
+    pub fn imu_message_id(self) -> u32 {
+        use mavlink::dialects::ardupilotmega::*;
+        use mavlink::MessageData;
+        match self {
+            GyroSource::RawImu | GyroSource::Attitude => RAW_IMU_DATA::ID,
+            GyroSource::ScaledImu => SCALED_IMU_DATA::ID,
+            GyroSource::ScaledImu2 => SCALED_IMU2_DATA::ID,
+            GyroSource::ScaledImu3 => SCALED_IMU3_DATA::ID,
+            GyroSource::HighresImu => HIGHRES_IMU_DATA::ID,
+        }
+    }
+
+    /// The MAVLink name of [`Self::imu_message_id`].
+    pub fn imu_message_name(self) -> &'static str {
+        match self {
+            GyroSource::RawImu | GyroSource::Attitude => "RAW_IMU",
+            GyroSource::ScaledImu => "SCALED_IMU",
+            GyroSource::ScaledImu2 => "SCALED_IMU2",
+            GyroSource::ScaledImu3 => "SCALED_IMU3",
+            GyroSource::HighresImu => "HIGHRES_IMU",
+        }
+    }
+}
+
+/// `[telemetry]`: what is read from the autopilot and how it is resampled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TelemetryConfig {
+    /// Source of the body rates (and accelerations).
+    pub gyro_source: GyroSource,
+    /// The model's tick on the vehicle clock, Hz (the weights were trained at one rate).
+    pub rate_hz: f64,
+    /// Ask the autopilot for the streams (MAV_CMD_SET_MESSAGE_INTERVAL).
+    pub request_streams: bool,
+    /// Interval to ask for, milliseconds; absent = half a tick (2 × rate_hz).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub request_interval_ms: Option<u32>,
+    /// Longest hole in a stream the resampler bridges, seconds; longer is a gap.
+    pub max_gap_s: f64,
+}
+
+impl Default for TelemetryConfig {
+    fn default() -> Self {
+        TelemetryConfig {
+            gyro_source: GyroSource::RawImu,
+            rate_hz: 10.0,
+            request_streams: true,
+            request_interval_ms: None,
+            max_gap_s: 0.5,
+        }
+    }
+}
+
+impl TelemetryConfig {
+    /// The stream interval to request, microseconds.
+    pub fn request_interval_us(&self) -> u32 {
+        match self.request_interval_ms {
+            Some(ms) => ms.saturating_mul(1000),
+            None => (1e6 / (2.0 * self.rate_hz)).round() as u32,
+        }
+    }
+}
+
+/// `[model]`: the weights and how inference runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelConfig {
+    /// Weights file (safetensors with `uavdiag` metadata).
+    pub path: PathBuf,
+    /// CPU threads for inference.
+    pub threads: usize,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig {
+            path: PathBuf::from("models/stdgcn.safetensors"),
+            threads: 1,
+        }
+    }
+}
+
+/// `[decision]`: how per-tick inferences become a diagnosis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecisionConfig {
+    /// A tick votes for a fault when that class's probability reaches this.
+    pub alarm_threshold: f32,
+    /// Consecutive fault ticks (same class) before a fault is raised or changed.
+    pub raise_ticks: u32,
+    /// A tick votes healthy when P(healthy) reaches this.
+    pub clear_threshold: f32,
+    /// Consecutive healthy ticks before a raised fault clears.
+    pub clear_ticks: u32,
+    /// Seconds without a needed telemetry stream before the diagnosis goes STALE.
+    pub stale_timeout_s: f64,
+}
+
+impl Default for DecisionConfig {
+    fn default() -> Self {
+        DecisionConfig {
+            alarm_threshold: 0.9,
+            raise_ticks: 5,
+            clear_threshold: 0.7,
+            clear_ticks: 20,
+            stale_timeout_s: 1.0,
+        }
+    }
+}
+
+/// `[report]`: what uavdiag sends back on the link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReportConfig {
+    /// HEARTBEAT rate, Hz (the MAVLink convention is 1).
+    pub heartbeat_hz: f64,
+    /// NAMED_VALUE_INT/FLOAT (diag_*) rate, Hz; 0 sends them only on request.
+    pub named_value_hz: f64,
+    /// Prefix of every STATUSTEXT, so operators see who speaks.
+    pub statustext_prefix: String,
+}
+
+impl Default for ReportConfig {
+    fn default() -> Self {
+        ReportConfig {
+            heartbeat_hz: 1.0,
+            named_value_hz: 2.0,
+            statustext_prefix: "uavdiag".to_string(),
+        }
+    }
+}
+
+/// What can go wrong loading a configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config file {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{key}: {message}")]
+    Invalid { key: &'static str, message: String },
+}
+
+fn invalid(key: &'static str, message: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        key,
+        message: message.into(),
+    }
+}
+
+/// The transports a connection string may name.
+pub const URL_SCHEMES: [&str; 5] = ["udpin", "udpout", "tcpin", "tcpout", "serial"];
+
+/// Checks a connection string's form (not whether it can be opened).
+pub fn check_url(url: &str) -> Result<(), String> {
+    let expected = "expected udpin:, udpout:, tcpin:, tcpout:, serial:";
+    let Some((scheme, rest)) = url.split_once(':') else {
+        return Err(format!("'{url}' has no scheme ({expected})"));
+    };
+    if !URL_SCHEMES.contains(&scheme) {
+        return Err(format!("unknown scheme '{scheme}' ({expected})"));
+    }
+    // Both forms end in ":NUMBER" (port or baud); the part before may hold ':' (IPv6).
+    let Some((head, tail)) = rest.rsplit_once(':') else {
+        let what = if scheme == "serial" {
+            "PATH:BAUD"
+        } else {
+            "ADDR:PORT"
+        };
+        return Err(format!("'{url}' is not {scheme}:{what}"));
+    };
+    if head.is_empty() {
+        return Err(format!("'{url}' has an empty address"));
+    }
+    if scheme == "serial" {
+        match tail.parse::<u32>() {
+            Ok(b) if b > 0 => Ok(()),
+            _ => Err(format!("'{url}': baud rate '{tail}' is not a positive number")),
+        }
+    } else {
+        let port = tail
+            .parse::<u16>()
+            .map_err(|_| format!("'{url}': port '{tail}' is not a number in 0..65535"))?;
+        // Port 0 makes sense only for listening (the OS picks one: tests).
+        if port == 0 && scheme.ends_with("out") {
+            return Err(format!("'{url}': port 0 cannot be connected to"));
+        }
+        Ok(())
+    }
+}
+
+fn check_positive(key: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("{v} must be a positive number")))
+    }
+}
+
+fn check_unit(key: &'static str, v: f32) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 && v <= 1.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("{v} is outside 0..1")))
+    }
+}
+
+impl Config {
+    /// Reads, parses and validates a configuration file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Config::parse(&text, path)
+    }
+
+    /// Parses and validates configuration text; `path` only names it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks every value; the first bad one is reported with its key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let l = &self.link;
+        check_url(&l.url).map_err(|m| invalid("link.url", m))?;
+        if l.component_id == 0 {
+            return Err(invalid(
+                "link.component_id",
+                "0 is the broadcast component and cannot be ours",
+            ));
+        }
+        if l.autopilot_component == 0 {
+            return Err(invalid(
+                "link.autopilot_component",
+                "0 is the broadcast component, not an autopilot",
+            ));
+        }
+        if l.component_id == l.autopilot_component {
+            return Err(invalid(
+                "link.component_id",
+                format!(
+                    "{} is the autopilot's component (link.autopilot_component); pick another (191 is the convention)",
+                    l.component_id
+                ),
+            ));
+        }
+        check_positive("link.reconnect_min_s", l.reconnect_min_s)?;
+        check_positive("link.reconnect_max_s", l.reconnect_max_s)?;
+        if l.reconnect_max_s < l.reconnect_min_s {
+            return Err(invalid(
+                "link.reconnect_max_s",
+                format!(
+                    "{} is below link.reconnect_min_s {}",
+                    l.reconnect_max_s, l.reconnect_min_s
+                ),
+            ));
+        }
+
+        let t = &self.telemetry;
+        if !(t.rate_hz.is_finite() && (1.0..=100.0).contains(&t.rate_hz)) {
+            return Err(invalid(
+                "telemetry.rate_hz",
+                format!("{} is outside 1..100", t.rate_hz),
+            ));
+        }
+        if let Some(ms) = t.request_interval_ms {
+            let tick_ms = 1000.0 / t.rate_hz;
+            if ms == 0 || f64::from(ms) > tick_ms {
+                return Err(invalid(
+                    "telemetry.request_interval_ms",
+                    format!(
+                        "{ms} must be 1..{tick_ms:.0} (at least one message per tick of telemetry.rate_hz {})",
+                        t.rate_hz
+                    ),
+                ));
+            }
+        }
+        check_positive("telemetry.max_gap_s", t.max_gap_s)?;
+
+        if self.model.path.as_os_str().is_empty() {
+            return Err(invalid("model.path", "is empty"));
+        }
+        if !(1..=64).contains(&self.model.threads) {
+            return Err(invalid(
+                "model.threads",
+                format!("{} is outside 1..64", self.model.threads),
+            ));
+        }
+
+        let d = &self.decision;
+        check_unit("decision.alarm_threshold", d.alarm_threshold)?;
+        check_unit("decision.clear_threshold", d.clear_threshold)?;
+        if d.alarm_threshold + d.clear_threshold <= 1.0 {
+            return Err(invalid(
+                "decision.clear_threshold",
+                format!(
+                    "{} plus decision.alarm_threshold {} must exceed 1, or one tick could vote both fault and healthy",
+                    d.clear_threshold, d.alarm_threshold
+                ),
+            ));
+        }
+        if d.raise_ticks == 0 {
+            return Err(invalid("decision.raise_ticks", "0 must be at least 1"));
+        }
+        if d.clear_ticks == 0 {
+            return Err(invalid("decision.clear_ticks", "0 must be at least 1"));
+        }
+        check_positive("decision.stale_timeout_s", d.stale_timeout_s)?;
+
+        let r = &self.report;
+        if !(r.heartbeat_hz.is_finite() && r.heartbeat_hz > 0.0 && r.heartbeat_hz <= 10.0) {
+            return Err(invalid(
+                "report.heartbeat_hz",
+                format!("{} is outside 0..10 (exclusive of 0)", r.heartbeat_hz),
+            ));
+        }
+        if !(r.named_value_hz.is_finite() && (0.0..=50.0).contains(&r.named_value_hz)) {
+            return Err(invalid(
+                "report.named_value_hz",
+                format!("{} is outside 0..50", r.named_value_hz),
+            ));
+        }
+        let p = &r.statustext_prefix;
+        if p.is_empty() || p.len() > 16 || !p.chars().all(|c| c.is_ascii_graphic()) {
+            return Err(invalid(
+                "report.statustext_prefix",
+                format!("'{p}' must be 1..16 printable ASCII characters without spaces"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Applies command-line overrides (validate afterwards).
+    pub fn apply_overrides(&mut self, o: &Overrides) {
+        if let Some(url) = &o.link {
+            self.link.url = url.clone();
+        }
+        if let Some(id) = o.system_id {
+            self.link.system_id = id;
+        }
+        if let Some(c) = o.component_id {
+            self.link.component_id = c;
+        }
+        if let Some(g) = o.gyro_source {
+            self.telemetry.gyro_source = g;
+        }
+        if let Some(r) = o.rate_hz {
+            self.telemetry.rate_hz = r;
+        }
+        if o.no_request_streams {
+            self.telemetry.request_streams = false;
+        }
+        if let Some(p) = &o.model {
+            self.model.path = p.clone();
+        }
+        if let Some(t) = o.threads {
+            self.model.threads = t;
+        }
+        if let Some(a) = o.alarm_threshold {
+            self.decision.alarm_threshold = a;
+        }
+    }
+}
+
+/// Command-line settings that win over the file.
+#[derive(Debug, Clone, Default, PartialEq, clap::Args)]
+pub struct Overrides {
+    /// Connection string (link.url), e.g. udpin:0.0.0.0:14550, tcpout:127.0.0.1:5760,
+    /// serial:/dev/ttyAMA0:921600.
+    #[arg(long, value_name = "CONN")]
+    pub link: Option<String>,
+    /// Our system id (link.system_id): "auto" or 1..255.
+    #[arg(long, value_name = "auto|1..255")]
+    pub system_id: Option<SystemId>,
+    /// Our component id (link.component_id).
+    #[arg(long, value_name = "ID")]
+    pub component_id: Option<u8>,
+    /// Body-rate source (telemetry.gyro_source).
+    #[arg(long, value_enum)]
+    pub gyro_source: Option<GyroSource>,
+    /// Model tick rate on the vehicle clock (telemetry.rate_hz).
+    #[arg(long, value_name = "HZ")]
+    pub rate_hz: Option<f64>,
+    /// Do not ask the autopilot for streams (telemetry.request_streams = false).
+    #[arg(long)]
+    pub no_request_streams: bool,
+    /// Weights file (model.path).
+    #[arg(long, value_name = "PATH")]
+    pub model: Option<PathBuf>,
+    /// Inference threads (model.threads).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Fault probability that counts as an alarm tick (decision.alarm_threshold).
+    #[arg(long, value_name = "P")]
+    pub alarm_threshold: Option<f32>,
+}
+
+/// Arguments of `uavdiag run`: a config file and overrides.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct RunArgs {
+    /// Configuration file (TOML); without it the built-in defaults apply.
+    #[arg(long, short, value_name = "PATH")]
+    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub overrides: Overrides,
+}
+
+impl RunArgs {
+    /// The configuration to run with: file (or defaults), then overrides, validated.
+    pub fn resolve(&self) -> Result<Config, ConfigError> {
+        let mut config = match &self.config {
+            Some(path) => Config::load(path)?,
+            None => Config::default(),
+        };
+        config.apply_overrides(&self.overrides);
+        config.validate()?;
+        Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        Config::parse(text, Path::new("test.toml"))
+    }
+
+    fn err(text: &str) -> String {
+        match parse(text) {
+            Ok(c) => panic!("accepted {text:?} as {c:?}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn defaults_are_valid_and_an_empty_file_means_defaults() {
+        Config::default().validate().unwrap();
+        assert_eq!(parse("").unwrap(), Config::default());
+        assert_eq!(Config::default().telemetry.request_interval_us(), 50_000);
+    }
+
+    #[test]
+    fn system_id_is_auto_or_a_number() {
+        let c = parse("[link]\nsystem_id = 7\n").unwrap();
+        assert_eq!(c.link.system_id, SystemId::Fixed(7));
+        let c = parse("[link]\nsystem_id = \"auto\"\n").unwrap();
+        assert_eq!(c.link.system_id, SystemId::Auto);
+        assert!(err("[link]\nsystem_id = 0\n").contains("0 is not \"auto\""));
+        assert!(err("[link]\nsystem_id = 256\n").contains("256 is not"));
+        assert!(err("[link]\nsystem_id = \"vehicle\"\n").contains("'vehicle' is not"));
+        assert_eq!("12".parse::<SystemId>().unwrap(), SystemId::Fixed(12));
+        assert_eq!("AUTO".parse::<SystemId>().unwrap(), SystemId::Auto);
+    }
+
+    #[test]
+    fn url_errors_name_the_key_and_value() {
+        assert_eq!(
+            err("[link]\nurl = \"udp:127.0.0.1:14550\"\n"),
+            "link.url: unknown scheme 'udp' (expected udpin:, udpout:, tcpin:, tcpout:, serial:)"
+        );
+        assert!(err("[link]\nurl = \"tcpout:127.0.0.1\"\n").contains("is not tcpout:ADDR:PORT"));
+        assert!(err("[link]\nurl = \"tcpout:127.0.0.1:99999\"\n").contains("port '99999'"));
+        assert!(err("[link]\nurl = \"serial:/dev/ttyAMA0:fast\"\n").contains("baud rate 'fast'"));
+        assert!(err("[link]\nurl = \"udpout:127.0.0.1:0\"\n").contains("port 0"));
+        for ok in [
+            "udpin:0.0.0.0:14550",
+            "udpout:127.0.0.1:14550",
+            "tcpin:0.0.0.0:5760",
+            "tcpout:127.0.0.1:5760",
+            "serial:/dev/ttyAMA0:921600",
+            "udpout:[::1]:14550",
+        ] {
+            check_url(ok).unwrap_or_else(|e| panic!("{ok}: {e}"));
+        }
+    }
+
+    #[test]
+    fn range_errors_name_the_key_and_value() {
+        assert_eq!(
+            err("[decision]\nalarm_threshold = 1.7\n"),
+            "decision.alarm_threshold: 1.7 is outside 0..1"
+        );
+        assert!(err("[decision]\nclear_threshold = 0.05\n").starts_with(
+            "decision.clear_threshold: 0.05 plus decision.alarm_threshold 0.9 must exceed 1"
+        ));
+        assert!(err("[decision]\nraise_ticks = 0\n").starts_with("decision.raise_ticks"));
+        assert!(err("[link]\ncomponent_id = 0\n").starts_with("link.component_id: 0"));
+        assert!(err("[link]\ncomponent_id = 1\n").starts_with("link.component_id: 1 is the autopilot"));
+        assert!(err("[link]\nreconnect_min_s = 5.0\nreconnect_max_s = 1.0\n")
+            .starts_with("link.reconnect_max_s: 1 is below"));
+        assert!(err("[telemetry]\nrate_hz = 0.0\n").starts_with("telemetry.rate_hz: 0 is outside"));
+        assert!(err("[telemetry]\nrequest_interval_ms = 200\n")
+            .starts_with("telemetry.request_interval_ms: 200 must be 1..100"));
+        assert!(err("[model]\nthreads = 0\n").starts_with("model.threads: 0"));
+        assert!(err("[report]\nstatustext_prefix = \"a b\"\n")
+            .starts_with("report.statustext_prefix: 'a b'"));
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_refused_with_their_names() {
+        let e = err("[decision]\nalarm_treshold = 0.8\n");
+        assert!(e.contains("alarm_treshold"), "{e}");
+        assert!(e.contains("test.toml"), "{e}");
+        let e = err("[linc]\nurl = \"udpin:0.0.0.0:14550\"\n");
+        assert!(e.contains("linc"), "{e}");
+        let e = err("[telemetry]\ngyro_source = \"imu9\"\n");
+        assert!(e.contains("imu9"), "{e}");
+        let e = err("[telemetry]\nrate_hz = \"fast\"\n");
+        assert!(e.contains("rate_hz"), "{e}");
+    }
+
+    #[test]
+    fn overrides_win_and_are_validated() {
+        let args = RunArgs {
+            config: None,
+            overrides: Overrides {
+                link: Some("tcpout:127.0.0.1:5760".into()),
+                system_id: Some(SystemId::Fixed(3)),
+                gyro_source: Some(GyroSource::ScaledImu2),
+                no_request_streams: true,
+                alarm_threshold: Some(0.95),
+                ..Overrides::default()
+            },
+        };
+        let c = args.resolve().unwrap();
+        assert_eq!(c.link.url, "tcpout:127.0.0.1:5760");
+        assert_eq!(c.link.system_id, SystemId::Fixed(3));
+        assert_eq!(c.telemetry.gyro_source, GyroSource::ScaledImu2);
+        assert!(!c.telemetry.request_streams);
+        assert_eq!(c.decision.alarm_threshold, 0.95);
+
+        let bad = RunArgs {
+            config: None,
+            overrides: Overrides {
+                alarm_threshold: Some(1.7),
+                ..Overrides::default()
+            },
+        };
+        assert_eq!(
+            bad.resolve().unwrap_err().to_string(),
+            "decision.alarm_threshold: 1.7 is outside 0..1"
+        );
+    }
+
+    #[test]
+    fn a_missing_file_is_named() {
+        let e = Config::load(Path::new("/nonexistent/uavdiag.toml")).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/uavdiag.toml"), "{e}");
+    }
+
+    #[test]
+    fn gyro_sources_map_to_their_messages() {
+        assert_eq!(GyroSource::RawImu.imu_message_id(), 27);
+        assert_eq!(GyroSource::ScaledImu.imu_message_id(), 26);
+        assert_eq!(GyroSource::ScaledImu2.imu_message_id(), 116);
+        assert_eq!(GyroSource::ScaledImu3.imu_message_id(), 129);
+        assert_eq!(GyroSource::HighresImu.imu_message_id(), 105);
+        assert_eq!(GyroSource::Attitude.imu_message_id(), 27);
+    }
+}
