@@ -17,10 +17,14 @@ struct Cli {
 enum Command {
     // Each subcommand's arguments and body live in its own module; add one
     // line here per subcommand.
+    /// Ask a running uavdiag for its status over MAVLink and print it.
+    Status(uavdiag::diagnosis::client::StatusArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     uavdiag::logging::init();
     let cli = Cli::parse();
-    match cli.command {}
+    match cli.command {
+        Command::Status(args) => uavdiag::diagnosis::client::run_cli(args),
+    }
 }

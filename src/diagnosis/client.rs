@@ -1,1 +1,234 @@
-//! (being written)
+//! `uavdiag status`: ask a running uavdiag for its status the way a ground
+//! station would (system 255, component 190, MAV_CMD_REQUEST_MESSAGE for
+//! ONBOARD_COMPUTER_STATUS), collect the reply burst and print it as a table.
+
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use mavlink::dialects::ardupilotmega::{
+    MavCmd, MavMessage, MavResult, COMMAND_LONG_DATA, ONBOARD_COMPUTER_STATUS_DATA,
+};
+use mavlink::error::MessageReadError;
+use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion, MessageData};
+use tokio::time::Instant;
+
+use super::status::StatusReport;
+use crate::config::check_url;
+
+/// Our identity as a ground station: system 255, MAV_COMP_ID_MISSIONPLANNER.
+pub const GCS_IDS: (u8, u8) = (255, 190);
+/// Resend the request this often until it is acknowledged (UDP may lose it).
+pub const RESEND_EVERY: Duration = Duration::from_millis(500);
+
+/// Arguments of `uavdiag status`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct StatusArgs {
+    /// Where uavdiag is reachable: udpout:HOST:PORT (uavdiag listening with
+    /// udpin), tcpout:HOST:PORT, or any other connection string.
+    #[arg(long, value_name = "CONN")]
+    pub link: String,
+    /// Seconds to wait for the replies.
+    #[arg(long, default_value_t = 3.0, value_name = "S")]
+    pub timeout: f64,
+    /// uavdiag's system id (0: any).
+    #[arg(long, default_value_t = 0, value_name = "ID")]
+    pub target_system: u8,
+    /// uavdiag's component id.
+    #[arg(long, default_value_t = 191, value_name = "ID")]
+    pub target_component: u8,
+}
+
+/// Why a query failed.
+#[derive(Debug, thiserror::Error)]
+pub enum QueryError {
+    #[error("cannot open {url}: {source}")]
+    Open {
+        url: String,
+        source: std::io::Error,
+    },
+    #[error("{url}: connection lost: {reason}")]
+    Lost { url: String, reason: String },
+    #[error(
+        "no answer from component {component} on {url} within {timeout_s} s{heard} \
+         (is uavdiag running, and does it see this link?)"
+    )]
+    NoAnswer {
+        url: String,
+        component: u8,
+        timeout_s: f64,
+        heard: &'static str,
+    },
+}
+
+fn request(target: (u8, u8), confirmation: u8) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        target_system: target.0,
+        target_component: target.1,
+        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        confirmation,
+        param1: ONBOARD_COMPUTER_STATUS_DATA::ID as f32,
+        ..Default::default()
+    })
+}
+
+/// Sends the request to `target` (system 0 = any) over `url` and gathers the
+/// replies until the burst is complete, refused, or `timeout` passes.
+pub async fn query(
+    url: &str,
+    timeout: Duration,
+    target: (u8, u8),
+) -> Result<StatusReport, QueryError> {
+    let deadline = Instant::now() + timeout;
+    let open = tokio::time::timeout_at(deadline, mavlink::connect_async::<MavMessage>(url));
+    let mut conn = match open.await {
+        Ok(Ok(c)) => c,
+        Ok(Err(source)) => {
+            return Err(QueryError::Open {
+                url: url.to_string(),
+                source,
+            })
+        }
+        Err(_) => {
+            return Err(QueryError::Open {
+                url: url.to_string(),
+                source: std::io::Error::new(std::io::ErrorKind::TimedOut, "timed out"),
+            })
+        }
+    };
+    conn.set_protocol_version(MavlinkVersion::V2);
+    conn.set_allow_recv_any_version(true);
+    let header = MavHeader {
+        system_id: u32::from(GCS_IDS.0),
+        component_id: GCS_IDS.1,
+        sequence: 0,
+    };
+
+    let mut report = StatusReport::default();
+    let mut heard_anything = false;
+    let mut next_send = Instant::now();
+    let mut confirmation = 0u8;
+    loop {
+        let refused = report
+            .ack
+            .is_some_and(|a| a != MavResult::MAV_RESULT_ACCEPTED);
+        if report.is_complete() || refused {
+            break;
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            break;
+        }
+        if report.ack.is_none() && now >= next_send {
+            // A failed send is retried on the next round; the deadline bounds it.
+            let _ = conn.send(&header, &request(target, confirmation)).await;
+            confirmation = confirmation.saturating_add(1);
+            next_send = now + RESEND_EVERY;
+        }
+        let wake = if report.ack.is_none() {
+            next_send.min(deadline)
+        } else {
+            deadline
+        };
+        match tokio::time::timeout_at(wake, conn.recv()).await {
+            Err(_) => continue,
+            Ok(Err(MessageReadError::Parse(_))) => continue,
+            Ok(Err(MessageReadError::Io(e))) => {
+                return Err(QueryError::Lost {
+                    url: url.to_string(),
+                    reason: e.to_string(),
+                })
+            }
+            Ok(Ok((h, msg))) => {
+                let Ok(sys) = u8::try_from(h.system_id) else {
+                    continue;
+                };
+                let from_target = h.component_id == target.1
+                    && (target.0 == 0 || sys == target.0)
+                    && report.from.is_none_or(|f| f == (sys, h.component_id));
+                if from_target && report.absorb(&msg) {
+                    heard_anything = true;
+                    report.from = Some((sys, h.component_id));
+                }
+            }
+        }
+    }
+    if report.ack.is_none() {
+        return Err(QueryError::NoAnswer {
+            url: url.to_string(),
+            component: target.1,
+            timeout_s: timeout.as_secs_f64(),
+            heard: if heard_anything {
+                " (its HEARTBEATs arrive, but the request is not answered)"
+            } else {
+                ""
+            },
+        });
+    }
+    Ok(report)
+}
+
+/// `uavdiag status`.
+pub fn run_cli(args: StatusArgs) -> anyhow::Result<()> {
+    check_url(&args.link).map_err(|e| anyhow::anyhow!("--link: {e}"))?;
+    if !(args.timeout.is_finite() && args.timeout > 0.0 && args.timeout <= 3600.0) {
+        bail!("--timeout: {} must be a number of seconds in 0..3600", args.timeout);
+    }
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    let report = rt.block_on(query(
+        &args.link,
+        Duration::from_secs_f64(args.timeout),
+        (args.target_system, args.target_component),
+    ))?;
+    print!("{}", report.render());
+    match report.ack {
+        Some(MavResult::MAV_RESULT_ACCEPTED) => {
+            if !report.is_complete() {
+                eprintln!(
+                    "warning: the reply was incomplete after {} s (some values are missing)",
+                    args.timeout
+                );
+            }
+            Ok(())
+        }
+        Some(other) => bail!("the status request was refused: {other:?}"),
+        None => unreachable!("query returns NoAnswer without an ack"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_request_is_what_a_gcs_sends() {
+        let MavMessage::COMMAND_LONG(c) = request((0, 191), 2) else {
+            unreachable!()
+        };
+        assert_eq!(c.command, MavCmd::MAV_CMD_REQUEST_MESSAGE);
+        assert_eq!(c.param1, 390.0);
+        assert_eq!((c.target_system, c.target_component, c.confirmation), (0, 191, 2));
+    }
+
+    #[test]
+    fn bad_arguments_are_named() {
+        let args = StatusArgs {
+            link: "udp:127.0.0.1:14550".into(),
+            timeout: 1.0,
+            target_system: 0,
+            target_component: 191,
+        };
+        let e = run_cli(args.clone()).unwrap_err().to_string();
+        assert!(e.starts_with("--link: unknown scheme 'udp'"), "{e}");
+        let e = run_cli(StatusArgs {
+            link: "udpout:127.0.0.1:14550".into(),
+            timeout: -1.0,
+            ..args
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(e.starts_with("--timeout: -1"), "{e}");
+    }
+}
