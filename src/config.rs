@@ -327,7 +327,9 @@ pub fn check_url(url: &str) -> Result<(), String> {
     if scheme == "serial" {
         match tail.parse::<u32>() {
             Ok(b) if b > 0 => Ok(()),
-            _ => Err(format!("'{url}': baud rate '{tail}' is not a positive number")),
+            _ => Err(format!(
+                "'{url}': baud rate '{tail}' is not a positive number"
+            )),
         }
     } else {
         let port = tail
@@ -644,9 +646,13 @@ mod tests {
         ));
         assert!(err("[decision]\nraise_ticks = 0\n").starts_with("decision.raise_ticks"));
         assert!(err("[link]\ncomponent_id = 0\n").starts_with("link.component_id: 0"));
-        assert!(err("[link]\ncomponent_id = 1\n").starts_with("link.component_id: 1 is the autopilot"));
-        assert!(err("[link]\nreconnect_min_s = 5.0\nreconnect_max_s = 1.0\n")
-            .starts_with("link.reconnect_max_s: 1 is below"));
+        assert!(
+            err("[link]\ncomponent_id = 1\n").starts_with("link.component_id: 1 is the autopilot")
+        );
+        assert!(
+            err("[link]\nreconnect_min_s = 5.0\nreconnect_max_s = 1.0\n")
+                .starts_with("link.reconnect_max_s: 1 is below")
+        );
         assert!(err("[telemetry]\nrate_hz = 0.0\n").starts_with("telemetry.rate_hz: 0 is outside"));
         assert!(err("[telemetry]\nrequest_interval_ms = 200\n")
             .starts_with("telemetry.request_interval_ms: 200 must be 1..100"));

@@ -64,9 +64,10 @@ pub enum LinkEvent {
     /// The autopilot's HEARTBEAT was seen for the first time: from now on our
     /// system id is known (with `system_id = "auto"`) and messages go out.
     AutopilotFound { system_id: u8, component_id: u8 },
+    /// (Boxed: a MavMessage is large and events queue up.)
     Message {
         header: MavHeader,
-        message: MavMessage,
+        message: Box<MavMessage>,
         origin: Origin,
     },
 }
@@ -172,7 +173,11 @@ pub struct Backoff {
 impl Backoff {
     pub fn new(min: Duration, max: Duration) -> Backoff {
         let max = max.max(min);
-        Backoff { min, max, next: min }
+        Backoff {
+            min,
+            max,
+            next: min,
+        }
     }
 
     pub fn from_config(cfg: &LinkConfig) -> Backoff {
@@ -588,8 +593,7 @@ async fn supervise(mut s: Supervisor) {
             }
         };
         warn!("link lost ({}): {reason}", s.url);
-        if s
-            .events
+        if s.events
             .send(LinkEvent::Disconnected { reason })
             .await
             .is_err()
@@ -661,7 +665,10 @@ async fn read_loop(
                 }
                 if learnt {
                     let system_id = u8::try_from(header.system_id).unwrap_or(0);
-                    info!("autopilot found: system {system_id}, component {}", header.component_id);
+                    info!(
+                        "autopilot found: system {system_id}, component {}",
+                        header.component_id
+                    );
                     let ev = LinkEvent::AutopilotFound {
                         system_id,
                         component_id: header.component_id,
@@ -672,7 +679,7 @@ async fn read_loop(
                 }
                 let ev = LinkEvent::Message {
                     header,
-                    message,
+                    message: Box::new(message),
                     origin,
                 };
                 if events.send(ev).await.is_err() {

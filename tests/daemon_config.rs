@@ -61,11 +61,23 @@ fn a_bad_value_in_a_file_names_file_key_and_value() {
     let path = dir.join("bad.toml");
     std::fs::write(&path, "[decision]\nalarm_threshold = 1.7\n").unwrap();
     let e = Config::load(&path).unwrap_err();
-    assert!(matches!(e, ConfigError::Invalid { key: "decision.alarm_threshold", .. }));
-    assert_eq!(e.to_string(), "decision.alarm_threshold: 1.7 is outside 0..1");
+    assert!(matches!(
+        e,
+        ConfigError::Invalid {
+            key: "decision.alarm_threshold",
+            ..
+        }
+    ));
+    assert_eq!(
+        e.to_string(),
+        "decision.alarm_threshold: 1.7 is outside 0..1"
+    );
 
     std::fs::write(&path, "[link]\nurl = \"udp:0.0.0.0:14550\"\nspeed = 3\n").unwrap();
     let e = Config::load(&path).unwrap_err().to_string();
-    assert!(e.contains("bad.toml") && e.contains("unknown field `speed`"), "{e}");
+    assert!(
+        e.contains("bad.toml") && e.contains("unknown field `speed`"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

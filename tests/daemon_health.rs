@@ -69,8 +69,11 @@ fn ack_of(m: &[MavMessage]) -> Vec<(MavCmd, MavResult)> {
 #[tokio::test]
 async fn request_message_round_trip_over_udp() {
     let port = free_udp_port();
-    let mut link = Link::open(&link_config(format!("udpin:127.0.0.1:{port}"), SystemId::Fixed(1)))
-        .unwrap();
+    let mut link = Link::open(&link_config(
+        format!("udpin:127.0.0.1:{port}"),
+        SystemId::Fixed(1),
+    ))
+    .unwrap();
     connected(&mut link).await;
     let mut status = DaemonStatus::new(100, 27);
     status.state = State::Fault {
@@ -87,15 +90,24 @@ async fn request_message_round_trip_over_udp() {
         .unwrap();
 
     // ONBOARD_COMPUTER_STATUS, addressed to us.
-    gcs.send(&GCS, &command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 390.0, (1, 191)))
-        .await
-        .unwrap();
+    gcs.send(
+        &GCS,
+        &command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 390.0, (1, 191)),
+    )
+    .await
+    .unwrap();
     let r = replies(&gcs, WAIT).await;
     assert_eq!(
         ack_of(&r),
-        vec![(MavCmd::MAV_CMD_REQUEST_MESSAGE, MavResult::MAV_RESULT_ACCEPTED)]
+        vec![(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
     );
-    assert!(matches!(&r[0], MavMessage::COMMAND_ACK(_)), "the ACK comes first");
+    assert!(
+        matches!(&r[0], MavMessage::COMMAND_ACK(_)),
+        "the ACK comes first"
+    );
     let ocs = r
         .iter()
         .find_map(|m| match m {
@@ -116,7 +128,10 @@ async fn request_message_round_trip_over_udp() {
         .expect("STATUSTEXT");
     assert_eq!(
         text,
-        (MavSeverity::MAV_SEVERITY_CRITICAL, "uavdiag: DRIFT roll_rate 97%".to_string())
+        (
+            MavSeverity::MAV_SEVERITY_CRITICAL,
+            "uavdiag: DRIFT roll_rate 97%".to_string()
+        )
     );
     let int = |name: &str| {
         r.iter().find_map(|m| match m {
@@ -138,28 +153,43 @@ async fn request_message_round_trip_over_udp() {
     assert!(r.iter().any(|m| matches!(m, MavMessage::HEARTBEAT(_))));
 
     // Another message id: DENIED. Another command: UNSUPPORTED. Only the ACK.
-    gcs.send(&GCS, &command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 33.0, (1, 191)))
-        .await
-        .unwrap();
+    gcs.send(
+        &GCS,
+        &command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 33.0, (1, 191)),
+    )
+    .await
+    .unwrap();
     let r = replies(&gcs, Duration::from_millis(500)).await;
     assert_eq!(
         ack_of(&r),
-        vec![(MavCmd::MAV_CMD_REQUEST_MESSAGE, MavResult::MAV_RESULT_DENIED)]
+        vec![(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            MavResult::MAV_RESULT_DENIED
+        )]
     );
     assert_eq!(r.len(), 1, "{r:?}");
-    gcs.send(&GCS, &command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, (1, 191)))
-        .await
-        .unwrap();
+    gcs.send(
+        &GCS,
+        &command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, (1, 191)),
+    )
+    .await
+    .unwrap();
     let r = replies(&gcs, Duration::from_millis(500)).await;
     assert_eq!(
         ack_of(&r),
-        vec![(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_UNSUPPORTED)]
+        vec![(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_UNSUPPORTED
+        )]
     );
 
     // For the autopilot's component: not ours to answer.
-    gcs.send(&GCS, &command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 390.0, (1, 1)))
-        .await
-        .unwrap();
+    gcs.send(
+        &GCS,
+        &command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 390.0, (1, 1)),
+    )
+    .await
+    .unwrap();
     let r = replies(&gcs, Duration::from_millis(500)).await;
     assert!(r.is_empty(), "{r:?}");
 

@@ -63,10 +63,10 @@ async fn accept(listener: &TcpListener) -> TcpPeer {
 async fn attitude_arrives(link: &mut Link, ms: u32) {
     next_event(link, |e| match e {
         LinkEvent::Message {
-            message: MavMessage::ATTITUDE(a),
+            message,
             origin: Origin::Autopilot,
             ..
-        } if a.time_boot_ms == ms => Some(()),
+        } => matches!(&**message, MavMessage::ATTITUDE(a) if a.time_boot_ms == ms).then_some(()),
         _ => None,
     })
     .await
@@ -127,7 +127,11 @@ async fn tcpout_waits_for_a_server_that_is_not_there_yet() {
     connected(&mut link).await;
     peer.send(&attitude(7)).await;
     attitude_arrives(&mut link, 7).await;
-    assert_eq!(link.stats().reconnects, 0, "the first connection is not a reconnection");
+    assert_eq!(
+        link.stats().reconnects,
+        0,
+        "the first connection is not a reconnection"
+    );
     link.close().await;
 }
 
@@ -142,7 +146,9 @@ async fn tcpin_accepts_again_after_the_client_leaves() {
         loop {
             match TcpStream::connect(("127.0.0.1", port)).await {
                 Ok(s) => return TcpPeer::new(s),
-                Err(_) if t0.elapsed() < WAIT => tokio::time::sleep(Duration::from_millis(20)).await,
+                Err(_) if t0.elapsed() < WAIT => {
+                    tokio::time::sleep(Duration::from_millis(20)).await
+                }
                 Err(e) => panic!("link not listening: {e}"),
             }
         }
@@ -153,7 +159,10 @@ async fn tcpin_accepts_again_after_the_client_leaves() {
     peer.send(&attitude(1)).await;
     attitude_arrives(&mut link, 1).await;
     drop(peer);
-    next_event(&mut link, |e| matches!(e, LinkEvent::Disconnected { .. }).then_some(())).await;
+    next_event(&mut link, |e| {
+        matches!(e, LinkEvent::Disconnected { .. }).then_some(())
+    })
+    .await;
 
     let mut peer = connect(port).await;
     connected(&mut link).await;

@@ -8,8 +8,8 @@ use std::time::Duration;
 use daemon_common::*;
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavType};
 use uavdiag::config::SystemId;
-use uavdiag::diagnosis::report;
 use uavdiag::diagnosis::decide::State;
+use uavdiag::diagnosis::report;
 use uavdiag::link::{Link, LinkEvent, Origin};
 
 fn our_heartbeat() -> MavMessage {
@@ -19,7 +19,10 @@ fn our_heartbeat() -> MavMessage {
 #[tokio::test]
 async fn udpout_receives_counts_and_ignores_what_is_not_the_autopilot() {
     let peer = UdpPeer::bind().await;
-    let cfg = link_config(format!("udpout:127.0.0.1:{}", peer.port()), SystemId::Fixed(1));
+    let cfg = link_config(
+        format!("udpout:127.0.0.1:{}", peer.port()),
+        SystemId::Fixed(1),
+    );
     let mut link = Link::open(&cfg).unwrap();
     connected(&mut link).await;
 
@@ -45,7 +48,11 @@ async fn udpout_receives_counts_and_ignores_what_is_not_the_autopilot() {
         encode(header(255, 190, 0), &gcs_heartbeat()), // a GCS
         undecodable_frame(header(1, 1, 4)),            // parse error
         encode(header(1, 191, 9), &attitude(5)),       // our own echo
-        [b"garbage\xfd\x01".as_slice(), &encode(header(1, 1, 5), &attitude(1300))].concat(),
+        [
+            b"garbage\xfd\x01".as_slice(),
+            &encode(header(1, 1, 5), &attitude(1300)),
+        ]
+        .concat(),
     ];
     for f in &frames {
         peer.send_to(port, f).await;
@@ -58,7 +65,7 @@ async fn udpout_receives_counts_and_ignores_what_is_not_the_autopilot() {
             origin,
         } => {
             got.push((header.sequence, header.system_id, message.clone(), *origin));
-            matches!(message, MavMessage::ATTITUDE(a) if a.time_boot_ms == 1300).then_some(())
+            matches!(&**message, MavMessage::ATTITUDE(a) if a.time_boot_ms == 1300).then_some(())
         }
         _ => None,
     })
@@ -77,7 +84,10 @@ async fn udpout_receives_counts_and_ignores_what_is_not_the_autopilot() {
     );
     let s = link.stats();
     assert_eq!(s.corrupt_frames, 1, "{s:?}");
-    assert_eq!(s.lost_frames, 2, "seq 2 (bad CRC) and 4 (undecodable): {s:?}");
+    assert_eq!(
+        s.lost_frames, 2,
+        "seq 2 (bad CRC) and 4 (undecodable): {s:?}"
+    );
     assert_eq!(s.foreign_messages, 1, "{s:?}");
     assert_eq!(s.own_echoes, 1, "{s:?}");
     assert_eq!(s.from_autopilot, 4, "{s:?}");
@@ -102,9 +112,17 @@ async fn udpin_sends_nothing_before_the_first_packet_then_replies_to_the_peer() 
     assert_eq!(link.stats().sent, 0);
 
     let peer = UdpPeer::bind().await;
-    peer.send_to(port, &encode(header(1, 1, 0), &ap_heartbeat())).await;
+    peer.send_to(port, &encode(header(1, 1, 0), &ap_heartbeat()))
+        .await;
     next_event(&mut link, |e| {
-        matches!(e, LinkEvent::Message { origin: Origin::Autopilot, .. }).then_some(())
+        matches!(
+            e,
+            LinkEvent::Message {
+                origin: Origin::Autopilot,
+                ..
+            }
+        )
+        .then_some(())
     })
     .await;
 
@@ -128,8 +146,12 @@ async fn auto_system_id_waits_for_the_autopilot_heartbeat() {
     let peer = UdpPeer::bind().await;
 
     // A GCS speaks first: the peer is known, our system id is not.
-    peer.send_to(port, &encode(header(255, 190, 0), &gcs_heartbeat())).await;
-    next_event(&mut link, |e| matches!(e, LinkEvent::Message { .. }).then_some(())).await;
+    peer.send_to(port, &encode(header(255, 190, 0), &gcs_heartbeat()))
+        .await;
+    next_event(&mut link, |e| {
+        matches!(e, LinkEvent::Message { .. }).then_some(())
+    })
+    .await;
     link.send(our_heartbeat());
     eventually("a drop for lack of a system id", || {
         link.stats().dropped_no_identity == 1
@@ -137,7 +159,8 @@ async fn auto_system_id_waits_for_the_autopilot_heartbeat() {
     .await;
     assert_eq!(link.our_ids(), None);
 
-    peer.send_to(port, &encode(header(42, 1, 0), &ap_heartbeat())).await;
+    peer.send_to(port, &encode(header(42, 1, 0), &ap_heartbeat()))
+        .await;
     let found = next_event(&mut link, |e| match e {
         LinkEvent::AutopilotFound {
             system_id,
@@ -161,7 +184,10 @@ async fn auto_system_id_waits_for_the_autopilot_heartbeat() {
 #[tokio::test]
 async fn close_flushes_what_is_queued() {
     let peer = UdpPeer::bind().await;
-    let cfg = link_config(format!("udpout:127.0.0.1:{}", peer.port()), SystemId::Fixed(1));
+    let cfg = link_config(
+        format!("udpout:127.0.0.1:{}", peer.port()),
+        SystemId::Fixed(1),
+    );
     let mut link = Link::open(&cfg).unwrap();
     connected(&mut link).await;
     let bye = report::statustext(

@@ -39,8 +39,11 @@ fn fault_status() -> DaemonStatus {
 
 async fn responder_on_udpin() -> (u16, tokio::task::JoinHandle<Link>) {
     let port = free_udp_port();
-    let mut link = Link::open(&link_config(format!("udpin:127.0.0.1:{port}"), SystemId::Fixed(1)))
-        .unwrap();
+    let mut link = Link::open(&link_config(
+        format!("udpin:127.0.0.1:{port}"),
+        SystemId::Fixed(1),
+    ))
+    .unwrap();
     connected(&mut link).await;
     (port, spawn_responder(link, fault_status()))
 }
@@ -58,9 +61,13 @@ async fn query_collects_the_whole_reply() {
     assert_eq!(r.ints["st_lost"], 12);
     assert_eq!(r.floats["st_inf_p99"], 5.0);
     // A query for another system id gets nothing from system 1.
-    let e = query(&format!("udpout:127.0.0.1:{port}"), Duration::from_millis(700), (9, 191))
-        .await
-        .unwrap_err();
+    let e = query(
+        &format!("udpout:127.0.0.1:{port}"),
+        Duration::from_millis(700),
+        (9, 191),
+    )
+    .await
+    .unwrap_err();
     assert!(matches!(e, QueryError::NoAnswer { .. }), "{e}");
     responder.abort();
 }
@@ -71,14 +78,24 @@ async fn the_binary_prints_a_table_and_fails_clearly_when_nobody_answers() {
     let exe = env!("CARGO_BIN_EXE_uavdiag");
     let out = tokio::task::spawn_blocking(move || {
         Command::new(exe)
-            .args(["status", "--link", &format!("udpout:127.0.0.1:{port}"), "--timeout", "5"])
+            .args([
+                "status",
+                "--link",
+                &format!("udpout:127.0.0.1:{port}"),
+                "--timeout",
+                "5",
+            ])
             .output()
             .unwrap()
     })
     .await
     .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "stdout:\n{stdout}\nstderr:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     for needle in [
         "uavdiag on system 1, component 191",
         "state        FAULT",
@@ -98,7 +115,13 @@ async fn the_binary_prints_a_table_and_fails_clearly_when_nobody_answers() {
     let silent = free_udp_port();
     let out = tokio::task::spawn_blocking(move || {
         Command::new(exe)
-            .args(["status", "--link", &format!("udpout:127.0.0.1:{silent}"), "--timeout", "0.8"])
+            .args([
+                "status",
+                "--link",
+                &format!("udpout:127.0.0.1:{silent}"),
+                "--timeout",
+                "0.8",
+            ])
             .output()
             .unwrap()
     })
@@ -107,7 +130,9 @@ async fn the_binary_prints_a_table_and_fails_clearly_when_nobody_answers() {
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
-        stderr.contains(&format!("no answer from component 191 on udpout:127.0.0.1:{silent} within 0.8 s")),
+        stderr.contains(&format!(
+            "no answer from component 191 on udpout:127.0.0.1:{silent} within 0.8 s"
+        )),
         "{stderr}"
     );
 }

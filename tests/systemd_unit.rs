@@ -61,13 +61,18 @@ fn systemd_analyze_verify_is_silent_about_the_unit() {
     let tool = systemd_analyze();
     let unit = unit_under_test("ok", "");
     let (ok, said) = complaints(&tool, &["verify", "--man=no"], &unit);
-    assert!(ok && said.is_empty(), "systemd-analyze verify:\n{}", said.join("\n"));
+    assert!(
+        ok && said.is_empty(),
+        "systemd-analyze verify:\n{}",
+        said.join("\n")
+    );
 
     // The same check does catch a mistake (so silence above means something).
     let broken = unit_under_test("broken", "Restrat=always\n");
     let (_, said) = complaints(&tool, &["verify", "--man=no"], &broken);
     assert!(
-        said.iter().any(|l| l.contains("Unknown key 'Restrat' in section [Service]")),
+        said.iter()
+            .any(|l| l.contains("Unknown key 'Restrat' in section [Service]")),
         "a misplaced key went unnoticed: {said:?}"
     );
     for u in [unit, broken] {

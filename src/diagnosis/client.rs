@@ -42,10 +42,7 @@ pub struct StatusArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum QueryError {
     #[error("cannot open {url}: {source}")]
-    Open {
-        url: String,
-        source: std::io::Error,
-    },
+    Open { url: String, source: std::io::Error },
     #[error("{url}: connection lost: {reason}")]
     Lost { url: String, reason: String },
     #[error(
@@ -171,7 +168,10 @@ pub async fn query(
 pub fn run_cli(args: StatusArgs) -> anyhow::Result<()> {
     check_url(&args.link).map_err(|e| anyhow::anyhow!("--link: {e}"))?;
     if !(args.timeout.is_finite() && args.timeout > 0.0 && args.timeout <= 3600.0) {
-        bail!("--timeout: {} must be a number of seconds in 0..3600", args.timeout);
+        bail!(
+            "--timeout: {} must be a number of seconds in 0..3600",
+            args.timeout
+        );
     }
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -209,7 +209,10 @@ mod tests {
         };
         assert_eq!(c.command, MavCmd::MAV_CMD_REQUEST_MESSAGE);
         assert_eq!(c.param1, 390.0);
-        assert_eq!((c.target_system, c.target_component, c.confirmation), (0, 191, 2));
+        assert_eq!(
+            (c.target_system, c.target_component, c.confirmation),
+            (0, 191, 2)
+        );
     }
 
     #[test]

@@ -200,9 +200,7 @@ impl Decider {
                         }
                     }
                     // Not a fault: a healthy vote is enough to say so.
-                    State::Warmup { .. } | State::Stale { .. } => {
-                        self.change(State::Healthy, t_s)
-                    }
+                    State::Warmup { .. } | State::Stale { .. } => self.change(State::Healthy, t_s),
                     State::Healthy => None,
                 }
             }
@@ -313,12 +311,24 @@ mod tests {
     #[test]
     fn flicker_does_not_raise() {
         let mut d = running();
-        let seq = [drift(), drift(), healthy(), drift(), drift(), healthy(), drift()];
+        let seq = [
+            drift(),
+            drift(),
+            healthy(),
+            drift(),
+            drift(),
+            healthy(),
+            drift(),
+        ];
         assert!(feed(&mut d, &seq).is_empty());
         assert_eq!(d.state(), &State::Healthy);
         // An uncertain tick breaks the streak too.
         let unsure = inf(FaultClass::Drift, 0.6, Var::RollRate);
-        assert!(feed(&mut d, &[healthy(), drift(), drift(), unsure, drift(), drift()]).is_empty());
+        assert!(feed(
+            &mut d,
+            &[healthy(), drift(), drift(), unsure, drift(), drift()]
+        )
+        .is_empty());
     }
 
     #[test]
@@ -338,7 +348,10 @@ mod tests {
         );
         assert_eq!(ch.t_s, 1.2);
         // More of the same: no new change, confidence follows.
-        assert_eq!(d.update(&inf(FaultClass::Drift, 0.99, Var::RollRate), 1.3), None);
+        assert_eq!(
+            d.update(&inf(FaultClass::Drift, 0.99, Var::RollRate), 1.3),
+            None
+        );
         assert!(matches!(d.state(), State::Fault { confidence, .. } if *confidence == 0.99));
     }
 
@@ -367,9 +380,23 @@ mod tests {
         let bias = inf(FaultClass::Bias, 0.95, Var::PitchRate);
         // Two ticks of bias between drifts: no change.
         assert!(feed(&mut d, &[bias, bias, drift(), bias, bias]).is_empty());
-        assert!(matches!(d.state(), State::Fault { class: FaultClass::Drift, .. }));
-        let ch = d.update(&bias, 9.0).expect("third consecutive bias changes the fault");
-        assert!(matches!(ch.from, State::Fault { class: FaultClass::Drift, .. }));
+        assert!(matches!(
+            d.state(),
+            State::Fault {
+                class: FaultClass::Drift,
+                ..
+            }
+        ));
+        let ch = d
+            .update(&bias, 9.0)
+            .expect("third consecutive bias changes the fault");
+        assert!(matches!(
+            ch.from,
+            State::Fault {
+                class: FaultClass::Drift,
+                ..
+            }
+        ));
         assert_eq!(
             ch.to,
             State::Fault {
@@ -389,7 +416,11 @@ mod tests {
         assert_eq!(changes.len(), 1);
         assert!(matches!(
             changes[0].to,
-            State::Fault { class: FaultClass::Lock, var: Var::RollRate, .. }
+            State::Fault {
+                class: FaultClass::Lock,
+                var: Var::RollRate,
+                ..
+            }
         ));
     }
 
@@ -406,7 +437,12 @@ mod tests {
 
         let ch = d.set_stale("no RAW_IMU").unwrap();
         assert!(ch.from.is_fault());
-        assert_eq!(ch.to, State::Stale { reason: "no RAW_IMU".into() });
+        assert_eq!(
+            ch.to,
+            State::Stale {
+                reason: "no RAW_IMU".into()
+            }
+        );
         assert_eq!(d.set_stale("no RAW_IMU"), None, "same reason: no change");
         assert!(d.set_stale("link down").is_some(), "new reason: a change");
         // Back from stale, the old fault must be earned again.
@@ -423,7 +459,13 @@ mod tests {
         assert_eq!(d.set_warmup(50, 100), None);
         assert_eq!(d.state(), &State::Warmup { fill: 50, len: 100 });
         d.set_warmup(100, 100);
-        assert_eq!(d.state(), &State::Warmup { fill: 100, len: 100 });
+        assert_eq!(
+            d.state(),
+            &State::Warmup {
+                fill: 100,
+                len: 100
+            }
+        );
         assert_eq!(d.update(&healthy(), 1.0).unwrap().to, State::Healthy);
         // Stale to healthy likewise needs no debounce.
         d.set_stale("link down");

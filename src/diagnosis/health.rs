@@ -12,8 +12,7 @@
 //! answered.
 
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA, HEARTBEAT_DATA,
-    ONBOARD_COMPUTER_STATUS_DATA,
+    MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA, HEARTBEAT_DATA, ONBOARD_COMPUTER_STATUS_DATA,
 };
 use mavlink::MessageData;
 
@@ -181,22 +180,41 @@ mod tests {
     #[test]
     fn addressing_rules() {
         use Verdict::*;
-        assert_eq!(verdict(&request(390, 1, 191)), Send(Requested::OnboardComputerStatus));
+        assert_eq!(
+            verdict(&request(390, 1, 191)),
+            Send(Requested::OnboardComputerStatus)
+        );
         assert_eq!(verdict(&request(0, 0, 0)), Send(Requested::Heartbeat));
-        assert_eq!(verdict(&request(390, 0, 191)), Send(Requested::OnboardComputerStatus));
+        assert_eq!(
+            verdict(&request(390, 0, 191)),
+            Send(Requested::OnboardComputerStatus)
+        );
         assert_eq!(verdict(&request(390, 1, 1)), NotForUs, "the autopilot's");
         assert_eq!(verdict(&request(390, 2, 191)), NotForUs, "another vehicle");
         assert_eq!(
             verdict(&request(33, 1, 191)),
-            Refuse(MavCmd::MAV_CMD_REQUEST_MESSAGE, MavResult::MAV_RESULT_DENIED)
+            Refuse(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                MavResult::MAV_RESULT_DENIED
+            )
         );
-        assert_eq!(verdict(&request(33, 1, 0)), NotForUs, "broadcast: not ours to refuse");
+        assert_eq!(
+            verdict(&request(33, 1, 0)),
+            NotForUs,
+            "broadcast: not ours to refuse"
+        );
         let arm = cmd(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 1, 191);
         assert_eq!(
             verdict(&arm),
-            Refuse(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_UNSUPPORTED)
+            Refuse(
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                MavResult::MAV_RESULT_UNSUPPORTED
+            )
         );
-        assert_eq!(verdict(&cmd(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0, 0)), NotForUs);
+        assert_eq!(
+            verdict(&cmd(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0, 0)),
+            NotForUs
+        );
     }
 
     #[test]
@@ -221,6 +239,8 @@ mod tests {
         let refused = r.handle(&request(33, 1, 191), US, &status, 5);
         assert_eq!(refused.len(), 1);
         assert!(r.handle(&request(390, 1, 1), US, &status, 5).is_empty());
-        assert!(r.handle(&MavMessage::HEARTBEAT(Default::default()), US, &status, 5).is_empty());
+        assert!(r
+            .handle(&MavMessage::HEARTBEAT(Default::default()), US, &status, 5)
+            .is_empty());
     }
 }

@@ -147,11 +147,9 @@ impl HostMonitor {
                 .map(|(n, p)| {
                     let total = n.total.saturating_sub(p.total);
                     let busy = n.busy.saturating_sub(p.busy);
-                    if total == 0 {
-                        0
-                    } else {
-                        (busy * 100 / total).min(100) as u8
-                    }
+                    (busy * 100)
+                        .checked_div(total)
+                        .map_or(0, |p| p.min(100) as u8)
                 })
                 .collect()
         } else {
@@ -222,7 +220,16 @@ mod tests {
     #[test]
     fn parses_proc_files() {
         let c = parse_proc_stat(STAT_A);
-        assert_eq!(c, vec![CpuTimes { busy: 150, total: 500 }; 2]);
+        assert_eq!(
+            c,
+            vec![
+                CpuTimes {
+                    busy: 150,
+                    total: 500
+                };
+                2
+            ]
+        );
         let mem = "MemTotal:       4000000 kB\nMemFree: 1 kB\nMemAvailable:   3000000 kB\n";
         assert_eq!(parse_meminfo(mem), Some((976, 3906)));
         assert_eq!(parse_meminfo("MemTotal: 5 kB\n"), None);
@@ -230,7 +237,11 @@ mod tests {
         assert_eq!(parse_uptime_ms("garbage"), None);
         assert_eq!(parse_millicelsius("48312\n"), Some(48));
         assert_eq!(parse_millicelsius("-5000"), Some(-5));
-        assert_eq!(parse_millicelsius("400000"), Some(126), "clamped below 'unused'");
+        assert_eq!(
+            parse_millicelsius("400000"),
+            Some(126),
+            "clamped below 'unused'"
+        );
     }
 
     #[test]

@@ -224,8 +224,14 @@ mod tests {
             }
             _ => unreachable!(),
         };
-        assert_eq!(status(&State::Warmup { fill: 3, len: 100 }), MavState::MAV_STATE_STANDBY);
-        assert_eq!(status(&State::Stale { reason: "x".into() }), MavState::MAV_STATE_STANDBY);
+        assert_eq!(
+            status(&State::Warmup { fill: 3, len: 100 }),
+            MavState::MAV_STATE_STANDBY
+        );
+        assert_eq!(
+            status(&State::Stale { reason: "x".into() }),
+            MavState::MAV_STATE_STANDBY
+        );
         assert_eq!(status(&State::Healthy), MavState::MAV_STATE_ACTIVE);
         assert_eq!(status(&drift()), MavState::MAV_STATE_CRITICAL);
     }
@@ -243,19 +249,44 @@ mod tests {
             (MAV_SEVERITY_NOTICE, "uavdiag: healthy again".into())
         );
         assert_eq!(
-            t(State::Healthy, State::Stale { reason: "no RAW_IMU".into() }),
-            (MAV_SEVERITY_WARNING, "uavdiag: telemetry stale (no RAW_IMU)".into())
+            t(
+                State::Healthy,
+                State::Stale {
+                    reason: "no RAW_IMU".into()
+                }
+            ),
+            (
+                MAV_SEVERITY_WARNING,
+                "uavdiag: telemetry stale (no RAW_IMU)".into()
+            )
         );
         assert_eq!(
-            t(State::Warmup { fill: 100, len: 100 }, State::Healthy),
+            t(
+                State::Warmup {
+                    fill: 100,
+                    len: 100
+                },
+                State::Healthy
+            ),
             (MAV_SEVERITY_INFO, "uavdiag: healthy".into())
         );
         assert_eq!(
-            t(State::Stale { reason: "link down".into() }, State::Warmup { fill: 0, len: 100 }),
-            (MAV_SEVERITY_NOTICE, "uavdiag: telemetry back, warming up".into())
+            t(
+                State::Stale {
+                    reason: "link down".into()
+                },
+                State::Warmup { fill: 0, len: 100 }
+            ),
+            (
+                MAV_SEVERITY_NOTICE,
+                "uavdiag: telemetry back, warming up".into()
+            )
         );
         assert_eq!(
-            text(&state_statustext("uavdiag", &State::Warmup { fill: 37, len: 100 })),
+            text(&state_statustext(
+                "uavdiag",
+                &State::Warmup { fill: 37, len: 100 }
+            )),
             (MAV_SEVERITY_INFO, "uavdiag: warming up (37/100)".into())
         );
     }
@@ -265,16 +296,26 @@ mod tests {
         let mut states = vec![State::Healthy, State::Warmup { fill: 99, len: 100 }];
         for c in FaultClass::FAULTS {
             for v in Var::ALL {
-                states.push(State::Fault { class: c, var: v, confidence: 1.0 });
+                states.push(State::Fault {
+                    class: c,
+                    var: v,
+                    confidence: 1.0,
+                });
             }
         }
         for name in ["ATTITUDE", "SERVO_OUTPUT_RAW", "SCALED_IMU2", "HIGHRES_IMU"] {
-            states.push(State::Stale { reason: format!("no {name}") });
+            states.push(State::Stale {
+                reason: format!("no {name}"),
+            });
         }
         for s in &states {
             let (_, body) = describe(s);
             let full = format!("uavdiag: {body}");
-            assert!(full.len() <= STATUSTEXT_LEN, "{full:?} is {} bytes", full.len());
+            assert!(
+                full.len() <= STATUSTEXT_LEN,
+                "{full:?} is {} bytes",
+                full.len()
+            );
             assert_eq!(text(&state_statustext("uavdiag", s)).1, full);
         }
     }

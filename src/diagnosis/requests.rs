@@ -299,8 +299,14 @@ mod tests {
             t += 0.1;
         }
         let summary: Vec<(u32, u8)> = sent.iter().map(|s| (s.0, s.2)).collect();
-        assert_eq!(summary, vec![(30, 0), (30, 1), (30, 2), (27, 0), (27, 1), (27, 2)]);
-        assert_eq!(r.outcomes(), vec![(30, Outcome::NoAnswer), (27, Outcome::NoAnswer)]);
+        assert_eq!(
+            summary,
+            vec![(30, 0), (30, 1), (30, 2), (27, 0), (27, 1), (27, 2)]
+        );
+        assert_eq!(
+            r.outcomes(),
+            vec![(30, Outcome::NoAnswer), (27, Outcome::NoAnswer)]
+        );
     }
 
     #[test]
@@ -324,7 +330,10 @@ mod tests {
         r.poll(0.0).unwrap();
         r.observe(&AP, &ack(MavResult::MAV_RESULT_ACCEPTED), 0.1);
         assert!(!r.observe(&AP, &attitude(100_000), 0.2));
-        assert!(!r.observe(&AP, &attitude(99_950), 0.3), "small reordering is no reboot");
+        assert!(
+            !r.observe(&AP, &attitude(99_950), 0.3),
+            "small reordering is no reboot"
+        );
         assert!(r.observe(&AP, &attitude(2_000), 0.4));
         assert!(r.poll(0.4).is_some());
     }

@@ -112,7 +112,11 @@ pub fn status_values(s: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
         named_int("st_reconn", sat(c.reconnects), t),
         named_int("st_dropped", sat(c.dropped_outgoing), t),
         named_int("st_infer", sat(c.inferences), t),
-        named_int("st_uptime", s.uptime_s.max(0.0).min(i32::MAX as f64) as i32, t),
+        named_int(
+            "st_uptime",
+            s.uptime_s.max(0.0).min(i32::MAX as f64) as i32,
+            t,
+        ),
     ]
 }
 
@@ -138,10 +142,9 @@ impl StatusReport {
             }
             MavMessage::HEARTBEAT(h) => self.heartbeat = Some(h.system_status),
             MavMessage::STATUSTEXT(t) => {
-                let text = String::from_utf8_lossy(
-                    t.text.split(|&b| b == 0).next().unwrap_or_default(),
-                )
-                .into_owned();
+                let text =
+                    String::from_utf8_lossy(t.text.split(|&b| b == 0).next().unwrap_or_default())
+                        .into_owned();
                 self.text = Some((t.severity, text));
             }
             MavMessage::NAMED_VALUE_INT(v) => {
@@ -192,7 +195,11 @@ impl StatusReport {
             .unwrap_or_default();
         row(&mut out, "state", format!("{state}{hb}"));
         if let Some((sev, text)) = &self.text {
-            row(&mut out, "message", format!("{text} [{}]", severity_word(*sev)));
+            row(
+                &mut out,
+                "message",
+                format!("{text} [{}]", severity_word(*sev)),
+            );
         }
         if let Some(c) = int("diag_cls").and_then(|c| usize::try_from(c).ok()) {
             let class = FaultClass::from_index(c).map_or("?", |c| c.name());

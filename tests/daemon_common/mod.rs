@@ -193,7 +193,10 @@ impl UdpPeer {
         let t0 = tokio::time::Instant::now();
         loop {
             let left = WAIT.saturating_sub(t0.elapsed());
-            let (frames, from) = self.recv(left).await.expect("expected message did not come");
+            let (frames, from) = self
+                .recv(left)
+                .await
+                .expect("expected message did not come");
             for (h, m) in &frames {
                 if let Some(t) = pick(h, m) {
                     return (t, from);
