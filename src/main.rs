@@ -1,5 +1,7 @@
 //! The `uavdiag` command line.
 
+use std::process::ExitCode;
+
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -19,12 +21,24 @@ enum Command {
     // line here per subcommand.
     /// Draw a flight CSV as PNG: 16 panels, injected faults shaded.
     Plot(uavdiag::plot::PlotArgs),
+    /// Ask a running uavdiag for its status over MAVLink and print it.
+    Status(uavdiag::diagnosis::client::StatusArgs),
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     uavdiag::logging::init();
     let cli = Cli::parse();
-    match cli.command {
+    let result = match cli.command {
         Command::Plot(args) => uavdiag::plot::run_cli(args),
+        Command::Status(args) => uavdiag::diagnosis::client::run_cli(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // The whole context chain on one line, without a backtrace:
+            // this is for an operator, not a debugger.
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
     }
 }
