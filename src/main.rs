@@ -17,10 +17,14 @@ struct Cli {
 enum Command {
     // Each subcommand's arguments and body live in its own module; add one
     // line here per subcommand.
+    /// Show what a log contains and what the import makes of it.
+    Inspect(uavdiag::telemetry::inspect::InspectArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     uavdiag::logging::init();
     let cli = Cli::parse();
-    match cli.command {}
+    match cli.command {
+        Command::Inspect(args) => uavdiag::telemetry::inspect::run_cli(args),
+    }
 }

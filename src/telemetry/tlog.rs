@@ -251,6 +251,11 @@ enum Probe {
     Truncated,
 }
 
+/// Do the bytes start with a verifiable record (recognising a .tlog)?
+pub(crate) fn starts_with_record(bytes: &[u8]) -> bool {
+    matches!(probe(bytes), Probe::Good(..))
+}
+
 fn stamp(bytes: &[u8]) -> u64 {
     let mut b = [0u8; STAMP_LEN];
     b.copy_from_slice(&bytes[..STAMP_LEN]);

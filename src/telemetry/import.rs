@@ -1,0 +1,572 @@
+//! A whole log → a [`FlightSeries`] and an [`ImportReport`] of what the log
+//! held and what the import made of it.
+//!
+//! The batch path is built of the incremental pieces: MAVLink (a `.tlog`, or
+//! the simulator's messages) goes through [`Pipeline`], exactly as the daemon
+//! drives it live; DataFlash (`.bin`, text `.log`) through [`DfExtractor`]
+//! and the same [`Resampler`]. After a clock reset the series goes on with the
+//! new clock's ticks (the first one invalid); `segments` says where.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::io::{self, Read};
+use std::path::Path;
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{MavHeader, Message};
+
+use super::dataflash::{DataflashReader, DfItem, DfSource, DfStats, HEAD};
+use super::dataflash_extract::{DfConfig, DfExtractStats, DfExtractor, DfRateSource};
+use super::dataflash_text::DataflashTextReader;
+use super::extract::{ExtractConfig, ExtractStats, ImuSource};
+use super::pipeline::Pipeline;
+use super::resample::{Group, ResampleConfig, ResampleConfigError, ResampleStats, Resampler, Tick};
+use super::tlog::{self, TlogItem, TlogReader, TlogStats};
+use crate::series::FlightSeries;
+use crate::variables::Var;
+
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImportConfig {
+    pub extract: ExtractConfig,
+    pub resample: ResampleConfig,
+    pub dataflash: DfConfig,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LogFormat {
+    Tlog,
+    DataflashBin,
+    DataflashText,
+    /// MAVLink messages handed over in memory (the simulator).
+    Messages,
+}
+
+impl fmt::Display for LogFormat {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            LogFormat::Tlog => "MAVLink telemetry log (.tlog)",
+            LogFormat::DataflashBin => "DataFlash binary log (.bin)",
+            LogFormat::DataflashText => "DataFlash text log (.log)",
+            LogFormat::Messages => "MAVLink messages",
+        })
+    }
+}
+
+/// A run of ticks on one vehicle clock (a reset starts the next).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Segment {
+    /// Index in the series of its first tick.
+    pub first: usize,
+    pub len: usize,
+    /// Vehicle time of its first tick.
+    pub t0_s: f64,
+}
+
+/// Variables the log could not give, and why.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Missing {
+    #[serde(serialize_with = "var_names")]
+    pub vars: Vec<Var>,
+    pub reason: String,
+}
+
+fn var_names<S: serde::Serializer>(vars: &[Var], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(vars.iter().map(|v| v.name()))
+}
+
+impl fmt::Display for Missing {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let names: Vec<&str> = self.vars.iter().map(|v| v.name()).collect();
+        write!(f, "{}: {}", names.join(", "), self.reason)
+    }
+}
+
+/// What a log contained and what the import made of it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ImportReport {
+    pub source: String,
+    pub format: LogFormat,
+    pub config: ImportConfig,
+    /// Every message read, by type (all senders).
+    pub messages: BTreeMap<String, u64>,
+    /// MAVLink: messages by sender, "system/component".
+    pub senders: BTreeMap<String, u64>,
+    /// First and last time stamped in the log: Unix seconds of the records
+    /// in a .tlog; in DataFlash, boot seconds of the records used (other
+    /// types' time columns may be on other clocks, e.g. GPS time).
+    pub first_time_s: Option<f64>,
+    pub last_time_s: Option<f64>,
+    pub tlog: Option<TlogStats>,
+    pub dataflash: Option<DfStats>,
+    pub extract: Option<ExtractStats>,
+    pub dataflash_extract: Option<DfExtractStats>,
+    pub resample: ResampleStats,
+    pub ticks: usize,
+    pub valid_ticks: usize,
+    pub segments: Vec<Segment>,
+    /// Non-finite values met in the log's fields, by message type (rejected
+    /// readings are in `extract`/`dataflash_extract`).
+    pub non_finite: BTreeMap<String, u64>,
+    pub missing: Vec<Missing>,
+}
+
+impl ImportReport {
+    fn new(source: String, format: LogFormat, config: &ImportConfig) -> Self {
+        Self {
+            source,
+            format,
+            config: config.clone(),
+            messages: BTreeMap::new(),
+            senders: BTreeMap::new(),
+            first_time_s: None,
+            last_time_s: None,
+            tlog: None,
+            dataflash: None,
+            extract: None,
+            dataflash_extract: None,
+            resample: ResampleStats::default(),
+            ticks: 0,
+            valid_ticks: 0,
+            segments: Vec::new(),
+            non_finite: BTreeMap::new(),
+            missing: Vec::new(),
+        }
+    }
+
+    /// Time the log spans, first to last stamp.
+    pub fn duration_s(&self) -> Option<f64> {
+        Some(self.last_time_s? - self.first_time_s?)
+    }
+
+    fn stamp(&mut self, t: f64) {
+        self.first_time_s = Some(self.first_time_s.map_or(t, |f| f.min(t)));
+        self.last_time_s = Some(self.last_time_s.map_or(t, |l| l.max(t)));
+    }
+
+    /// Why no usable series can be made (empty when one can).
+    pub fn problems(&self) -> Vec<String> {
+        let mut p: Vec<String> = self.missing.iter().map(|m| m.to_string()).collect();
+        if p.is_empty() && self.valid_ticks == 0 {
+            p.push(format!(
+                "no valid tick: {} ticks, all in gaps longer than max_gap_s = {} s or at clock resets",
+                self.ticks, self.config.resample.max_gap_s
+            ));
+        }
+        p
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: io::Error,
+    },
+    #[error("{path}: not a .tlog, DataFlash .bin or DataFlash text log (starts with {start})")]
+    UnknownFormat { path: String, start: String },
+    #[error(transparent)]
+    Config(#[from] ResampleConfigError),
+    #[error("{}: cannot make a series: {}", .0.source, .0.problems().join("; "))]
+    Unusable(Box<ImportReport>),
+}
+
+/// Import a log (format recognised from its content). A log that lacks what
+/// the 16 variables need is an [`ImportError::Unusable`] carrying the report.
+pub fn import_file(
+    path: &Path,
+    cfg: &ImportConfig,
+) -> Result<(FlightSeries, ImportReport), ImportError> {
+    usable(scan_file(path, cfg)?)
+}
+
+/// Like [`import_file`], but a log that cannot make a usable series still
+/// returns its report (and whatever series it made): for `uavdiag inspect`.
+pub fn scan_file(
+    path: &Path,
+    cfg: &ImportConfig,
+) -> Result<(FlightSeries, ImportReport), ImportError> {
+    cfg.resample.validate()?;
+    let source = path.display().to_string();
+    let io_err = |source: io::Error| ImportError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    let format = detect_format(path)?;
+    let scanned = match format {
+        LogFormat::Tlog => scan_tlog(TlogReader::open(path).map_err(io_err)?, source, cfg),
+        LogFormat::DataflashBin => {
+            let reader = DataflashReader::open(path).map_err(io_err)?;
+            scan_dataflash(reader, source, format, cfg)
+        }
+        LogFormat::DataflashText => {
+            let reader = DataflashTextReader::open(path).map_err(io_err)?;
+            scan_dataflash(reader, source, format, cfg)
+        }
+        // detect_format only names file formats.
+        LogFormat::Messages => {
+            return Err(ImportError::UnknownFormat {
+                path: source,
+                start: "in-memory messages".into(),
+            })
+        }
+    };
+    scanned.map_err(io_err)
+}
+
+/// MAVLink messages (the simulator's, or any) → series, through the same
+/// pipeline as the daemon.
+pub fn series_from_messages<I>(
+    messages: I,
+    cfg: &ImportConfig,
+) -> Result<(FlightSeries, ImportReport), ImportError>
+where
+    I: IntoIterator<Item = (MavHeader, MavMessage)>,
+{
+    cfg.resample.validate()?;
+    let mut import = MavlinkImport::new("MAVLink messages".into(), LogFormat::Messages, cfg);
+    for (header, msg) in messages {
+        import.push(&header, &msg);
+    }
+    usable(import.finish())
+}
+
+/// Recognise a log by its first bytes.
+pub fn detect_format(path: &Path) -> Result<LogFormat, ImportError> {
+    let mut head = Vec::with_capacity(4096);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(4096).read_to_end(&mut head))
+        .map_err(|source| ImportError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+    if head.starts_with(&HEAD) {
+        return Ok(LogFormat::DataflashBin);
+    }
+    if tlog::starts_with_record(&head) {
+        return Ok(LogFormat::Tlog);
+    }
+    let text = String::from_utf8_lossy(&head);
+    if text
+        .lines()
+        .take(50)
+        .any(|l| l.trim_start().starts_with("FMT,"))
+    {
+        return Ok(LogFormat::DataflashText);
+    }
+    let start: Vec<String> = head.iter().take(12).map(|b| format!("{b:02x}")).collect();
+    Err(ImportError::UnknownFormat {
+        path: path.display().to_string(),
+        start: if head.is_empty() {
+            "nothing: the file is empty".into()
+        } else {
+            start.join(" ")
+        },
+    })
+}
+
+fn usable(
+    (series, report): (FlightSeries, ImportReport),
+) -> Result<(FlightSeries, ImportReport), ImportError> {
+    if report.problems().is_empty() {
+        Ok((series, report))
+    } else {
+        Err(ImportError::Unusable(Box::new(report)))
+    }
+}
+
+/// The resampler config must have been validated.
+fn resampler(cfg: &ResampleConfig) -> Resampler {
+    Resampler::new(*cfg).unwrap_or_else(|e| unreachable!("validated config refused: {e}"))
+}
+
+fn scan_tlog<R: Read>(
+    mut reader: TlogReader<R>,
+    source: String,
+    cfg: &ImportConfig,
+) -> io::Result<(FlightSeries, ImportReport)> {
+    let mut import = MavlinkImport::new(source, LogFormat::Tlog, cfg);
+    for item in reader.by_ref() {
+        if let TlogItem::Record(r) = item? {
+            import.report.stamp(r.unix_us as f64 / 1e6);
+            import.push(&r.header, &r.message);
+        }
+    }
+    import.report.tlog = Some(reader.stats().clone());
+    Ok(import.finish())
+}
+
+fn scan_dataflash<S: DfSource>(
+    mut reader: S,
+    source: String,
+    format: LogFormat,
+    cfg: &ImportConfig,
+) -> io::Result<(FlightSeries, ImportReport)> {
+    let mut report = ImportReport::new(source.clone(), format, cfg);
+    let mut series = SeriesBuilder::new(source, &cfg.resample);
+    let mut resampler = resampler(&cfg.resample);
+    let mut extractor = DfExtractor::new(cfg.dataflash.clone());
+    let mut obs = Vec::new();
+    while let Some(item) = reader.next_item()? {
+        let DfItem::Message(msg) = item else { continue };
+        let Some(format) = reader.format(msg.type_id) else {
+            continue;
+        };
+        *report.messages.entry(format.name.clone()).or_default() += 1;
+        extractor.push(format, &msg, &mut obs);
+        for o in obs.drain(..) {
+            report.stamp(o.t_s);
+            resampler.push(o);
+            while let Some(tick) = resampler.poll() {
+                series.take(tick);
+            }
+        }
+    }
+    report.non_finite = reader.stats().non_finite.clone();
+    report.dataflash = Some(reader.stats().clone());
+    report.dataflash_extract = Some(extractor.stats().clone());
+    report.missing = missing_dataflash(&resampler, &report, &cfg.dataflash);
+    Ok(series.finish(report, resampler.stats()))
+}
+
+/// The MAVLink side of an import: counts, then the daemon's pipeline.
+struct MavlinkImport {
+    pipeline: Pipeline,
+    series: SeriesBuilder,
+    report: ImportReport,
+    /// Messages by (type, system, component), to explain what is missing.
+    by_sender: BTreeMap<(&'static str, u32, u8), u64>,
+}
+
+impl MavlinkImport {
+    /// The resampler config must have been validated.
+    fn new(source: String, format: LogFormat, cfg: &ImportConfig) -> Self {
+        let pipeline = Pipeline::new(cfg.extract.clone(), cfg.resample)
+            .unwrap_or_else(|e| unreachable!("validated config refused: {e}"));
+        Self {
+            pipeline,
+            series: SeriesBuilder::new(source.clone(), &cfg.resample),
+            report: ImportReport::new(source, format, cfg),
+            by_sender: BTreeMap::new(),
+        }
+    }
+
+    fn push(&mut self, header: &MavHeader, msg: &MavMessage) {
+        let name = msg.message_name();
+        *self
+            .by_sender
+            .entry((name, header.system_id, header.component_id))
+            .or_default() += 1;
+        self.pipeline.push(header, msg);
+        while let Some(tick) = self.pipeline.poll() {
+            self.series.take(tick);
+        }
+    }
+
+    fn finish(mut self) -> (FlightSeries, ImportReport) {
+        let r = &mut self.report;
+        for (&(name, sys, comp), &n) in &self.by_sender {
+            *r.messages.entry(name.to_string()).or_default() += n;
+            *r.senders.entry(format!("{sys}/{comp}")).or_default() += n;
+        }
+        let extract = self.pipeline.extractor().stats().clone();
+        r.non_finite = extract
+            .non_finite
+            .iter()
+            .map(|(k, v)| (k.to_string(), *v))
+            .collect();
+        r.extract = Some(extract);
+        r.missing = missing_mavlink(
+            self.pipeline.resampler(),
+            &self.by_sender,
+            &r.config.extract,
+        );
+        self.series
+            .finish(self.report, self.pipeline.resampler().stats())
+    }
+}
+
+/// Collects ticks into a series and its segments.
+struct SeriesBuilder {
+    series: FlightSeries,
+    segments: Vec<Segment>,
+}
+
+impl SeriesBuilder {
+    fn new(source: String, cfg: &ResampleConfig) -> Self {
+        Self {
+            series: FlightSeries {
+                rate_hz: cfg.rate_hz,
+                source,
+                ..Default::default()
+            },
+            segments: Vec::new(),
+        }
+    }
+
+    fn take(&mut self, tick: Tick) {
+        let s = &mut self.series;
+        let dt = 1.0 / s.rate_hz;
+        let next_on_grid = |seg: &Segment| seg.t0_s + seg.len as f64 * dt;
+        match self.segments.last_mut() {
+            Some(seg) if (tick.t_s - next_on_grid(seg)).abs() < dt / 2.0 => seg.len += 1,
+            _ => self.segments.push(Segment {
+                first: s.samples.len(),
+                len: 1,
+                t0_s: tick.t_s,
+            }),
+        }
+        if s.samples.is_empty() {
+            s.t0_s = tick.t_s;
+        }
+        s.samples.push(tick.sample);
+        s.valid.push(tick.valid);
+    }
+
+    fn finish(
+        self,
+        mut report: ImportReport,
+        stats: &ResampleStats,
+    ) -> (FlightSeries, ImportReport) {
+        report.resample = stats.clone();
+        report.ticks = self.series.len();
+        report.valid_ticks = self.series.valid.iter().filter(|&&v| v).count();
+        report.segments = self.segments;
+        (self.series, report)
+    }
+}
+
+/// Groups that never delivered an observation, explained for MAVLink.
+fn missing_mavlink(
+    resampler: &Resampler,
+    by_sender: &BTreeMap<(&'static str, u32, u8), u64>,
+    cfg: &ExtractConfig,
+) -> Vec<Missing> {
+    let count = |name: &str, wanted_only: bool| -> u64 {
+        by_sender
+            .iter()
+            .filter(|((n, sys, comp), _)| {
+                *n == name
+                    && (!wanted_only
+                        || (cfg.system_id.is_none_or(|s| s as u32 == *sys)
+                            && cfg.component_id.is_none_or(|c| c == *comp)))
+            })
+            .map(|(_, k)| k)
+            .sum()
+    };
+    let from = match (cfg.system_id, cfg.component_id) {
+        (Some(s), Some(c)) => format!("system {s} component {c}"),
+        (Some(s), None) => format!("system {s}"),
+        (None, Some(c)) => format!("component {c}"),
+        (None, None) => "any sender".into(),
+    };
+    let explain = |message: &str, what: &str| -> String {
+        let all = count(message, false);
+        let ours = count(message, true);
+        if all == 0 {
+            format!("no {message} in this log{what}")
+        } else if ours == 0 {
+            format!("{all} {message} in this log, none from {from}{what}; see --sysid/--compid")
+        } else {
+            format!("all {ours} {message} from {from} were rejected{what} (see the extract counts)")
+        }
+    };
+    let imu_hint = |needed: &dyn Fn(ImuSource) -> &'static str| -> String {
+        let others: Vec<String> = ImuSource::ALL
+            .into_iter()
+            .filter(|&s| s != cfg.gyro_source && count(needed(s), true) > 0)
+            .map(|s| format!("--gyro {s}"))
+            .collect();
+        if others.is_empty() {
+            String::new()
+        } else {
+            format!("; try {}", others.join(" or "))
+        }
+    };
+    let mut out = Vec::new();
+    for g in resampler.missing_groups() {
+        if resampler.stats().stream(g).accepted > 0 {
+            continue; // delivered before the last reset
+        }
+        let reason = match g {
+            Group::Pwm => {
+                let ports = if count("SERVO_OUTPUT_RAW", true) > 0 {
+                    " on port 0"
+                } else {
+                    ""
+                };
+                explain("SERVO_OUTPUT_RAW", ports)
+            }
+            Group::Attitude => explain("ATTITUDE", ""),
+            Group::Gyro => {
+                let src = format!(" (gyro source {})", cfg.gyro_source);
+                explain(cfg.gyro_source.gyro_message(), &src) + &imu_hint(&ImuSource::gyro_message)
+            }
+            Group::Accel => {
+                let src = format!(" (accelerations of gyro source {})", cfg.gyro_source);
+                explain(cfg.gyro_source.accel_message(), &src)
+                    + &imu_hint(&ImuSource::accel_message)
+            }
+        };
+        out.push(Missing {
+            vars: g.needed_by(),
+            reason,
+        });
+    }
+    out
+}
+
+/// Groups that never delivered an observation, explained for DataFlash.
+fn missing_dataflash(resampler: &Resampler, report: &ImportReport, cfg: &DfConfig) -> Vec<Missing> {
+    let has = |name: &str| report.messages.get(name).copied().unwrap_or(0) > 0;
+    let imus: Vec<&str> = ["IMU", "IMU2", "IMU3"]
+        .into_iter()
+        .filter(|n| has(n))
+        .collect();
+    let imu_reason = |what: &str| {
+        let mut r = format!(
+            "no {what} from IMU instance {} in this log",
+            cfg.imu_instance
+        );
+        if !imus.is_empty() {
+            r += &format!(" (it has {}; see --df-imu)", imus.join(", "));
+        }
+        r
+    };
+    // A used type whose format lacks the columns looked for.
+    let odd_formats: String = report
+        .dataflash_extract
+        .iter()
+        .flat_map(|s| &s.missing_columns)
+        .map(|(name, cols)| format!("; {name} has {cols}"))
+        .collect();
+    let mut out = Vec::new();
+    for g in resampler.missing_groups() {
+        if resampler.stats().stream(g).accepted > 0 {
+            continue;
+        }
+        let reason = match g {
+            Group::Pwm => "no RCOU (C1..C4 or Chan1..Chan4) in this log".to_string(),
+            Group::Attitude => "no ATT in this log".to_string(),
+            Group::Gyro if cfg.body_rates == DfRateSource::Rate => {
+                "no RATE in this log (body rates from RATE); try --df-rates imu".to_string()
+            }
+            Group::Gyro => {
+                let mut r = imu_reason("gyro (IMU GyrX..)");
+                if has("RATE") {
+                    r += "; or take the EKF's rates with --df-rates rate";
+                }
+                r
+            }
+            Group::Accel => imu_reason("accelerometer (IMU AccX..)"),
+        };
+        out.push(Missing {
+            vars: g.needed_by(),
+            reason: reason + &odd_formats,
+        });
+    }
+    out
+}

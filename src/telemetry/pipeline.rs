@@ -1,0 +1,67 @@
+//! MAVLink message → ticks: the extractor and the resampler joined, driven
+//! one message at a time. The daemon runs it on the live link; the batch
+//! import runs it over a whole log, so both make samples the same way.
+//!
+//! ```
+//! use uavdiag::telemetry::{pipeline::Pipeline, window::Window};
+//! # use uavdiag::telemetry::{extract::ExtractConfig, resample::ResampleConfig};
+//! # let messages: Vec<(mavlink::MavHeader, mavlink::dialects::ardupilotmega::MavMessage)> = vec![];
+//! let mut pipeline = Pipeline::new(ExtractConfig::default(), ResampleConfig::default()).unwrap();
+//! let mut window = Window::default();
+//! for (header, msg) in &messages {
+//!     pipeline.push(header, msg);
+//!     while let Some(tick) = pipeline.poll() {
+//!         if window.push_tick(&tick) {
+//!             // 100 consecutive valid samples: run the model on `window`.
+//!         }
+//!     }
+//! }
+//! ```
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::MavHeader;
+
+use super::extract::{ExtractConfig, Extractor};
+use super::observation::Observation;
+use super::resample::{ResampleConfig, ResampleConfigError, Resampler, Tick};
+
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    extractor: Extractor,
+    resampler: Resampler,
+    /// Reused between messages: no allocation per message.
+    scratch: Vec<Observation>,
+}
+
+impl Pipeline {
+    pub fn new(
+        extract: ExtractConfig,
+        resample: ResampleConfig,
+    ) -> Result<Self, ResampleConfigError> {
+        Ok(Self {
+            extractor: Extractor::new(extract),
+            resampler: Resampler::new(resample)?,
+            scratch: Vec::with_capacity(4),
+        })
+    }
+
+    /// Take one message; then [`Self::poll`] for the ticks it completed.
+    pub fn push(&mut self, header: &MavHeader, msg: &MavMessage) {
+        self.extractor.push(header, msg, &mut self.scratch);
+        for obs in self.scratch.drain(..) {
+            self.resampler.push(obs);
+        }
+    }
+
+    pub fn poll(&mut self) -> Option<Tick> {
+        self.resampler.poll()
+    }
+
+    pub fn extractor(&self) -> &Extractor {
+        &self.extractor
+    }
+
+    pub fn resampler(&self) -> &Resampler {
+        &self.resampler
+    }
+}
