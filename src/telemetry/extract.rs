@@ -320,3 +320,240 @@ impl Extractor {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{
+        ATTITUDE_DATA, HEARTBEAT_DATA, HIGHRES_IMU_DATA, RAW_IMU_DATA, SCALED_IMU2_DATA,
+        SERVO_OUTPUT_RAW_DATA,
+    };
+
+    const AUTOPILOT: MavHeader = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+
+    fn run(x: &mut Extractor, header: MavHeader, msg: MavMessage) -> Vec<Observation> {
+        let mut out = Vec::new();
+        x.push(&header, &msg, &mut out);
+        out
+    }
+
+    fn raw_imu() -> MavMessage {
+        MavMessage::RAW_IMU(RAW_IMU_DATA {
+            time_usec: 2_000_000,
+            xacc: 1000,
+            yacc: -500,
+            zacc: -1000,
+            xgyro: 1000,
+            ygyro: -250,
+            zgyro: 3,
+            ..Default::default()
+        })
+    }
+
+    fn attitude(ms: u32, roll: f32, rollspeed: f32) -> MavMessage {
+        MavMessage::ATTITUDE(ATTITUDE_DATA {
+            time_boot_ms: ms,
+            roll,
+            pitch: -0.2,
+            yaw: 3.0,
+            rollspeed,
+            pitchspeed: 0.5,
+            yawspeed: -0.5,
+        })
+    }
+
+    fn close(a: [f32; 3], b: [f64; 3]) -> bool {
+        a.iter().zip(b).all(|(&x, y)| (x as f64 - y).abs() < 1e-6)
+    }
+
+    #[test]
+    fn raw_imu_milli_g_and_mrad_per_s_become_si_on_the_boot_clock() {
+        let mut x = Extractor::new(ExtractConfig::default());
+        let out = run(&mut x, AUTOPILOT, raw_imu());
+        assert_eq!(out.len(), 2);
+        assert!(out.iter().all(|o| o.t_s == 2.0));
+        let Reading::Gyro(g) = out[0].reading else {
+            panic!("{out:?}")
+        };
+        let Reading::Accel(a) = out[1].reading else {
+            panic!("{out:?}")
+        };
+        assert!(close(g, [1.0, -0.25, 0.003]));
+        assert!(close(a, [9.80665, -4.903325, -9.80665]));
+        let out = run(&mut x, AUTOPILOT, attitude(1500, 0.1, 9.0));
+        assert_eq!(
+            out,
+            [Observation {
+                t_s: 1.5,
+                reading: Reading::Attitude([0.1, -0.2, 3.0])
+            }]
+        );
+        assert_eq!((x.stats().used, x.stats().observations), (2, 3));
+    }
+
+    #[test]
+    fn the_configured_imu_is_the_only_one_used() {
+        let scaled2 = MavMessage::SCALED_IMU2(SCALED_IMU2_DATA {
+            time_boot_ms: 3000,
+            xgyro: 100,
+            zacc: -1000,
+            ..Default::default()
+        });
+        let mut x = Extractor::new(ExtractConfig::default());
+        assert!(run(&mut x, AUTOPILOT, scaled2.clone()).is_empty());
+        assert_eq!(x.stats().unwanted_type, 1);
+        let mut x = Extractor::new(ExtractConfig {
+            gyro_source: ImuSource::ScaledImu2,
+            ..Default::default()
+        });
+        assert!(run(&mut x, AUTOPILOT, raw_imu()).is_empty());
+        let out = run(&mut x, AUTOPILOT, scaled2);
+        assert_eq!(out.len(), 2);
+        assert_eq!(out[0].t_s, 3.0);
+        assert!(matches!(out[0].reading, Reading::Gyro(g) if (g[0] - 0.1).abs() < 1e-7));
+    }
+
+    #[test]
+    fn attitude_as_gyro_source_takes_accelerations_from_raw_imu() {
+        let mut x = Extractor::new(ExtractConfig {
+            gyro_source: ImuSource::Attitude,
+            ..Default::default()
+        });
+        let out = run(&mut x, AUTOPILOT, attitude(1000, 0.1, 0.7));
+        assert_eq!(out.len(), 2);
+        assert_eq!(out[1].reading, Reading::Gyro([0.7, 0.5, -0.5]));
+        let out = run(&mut x, AUTOPILOT, raw_imu());
+        assert_eq!(out.len(), 1);
+        assert!(matches!(out[0].reading, Reading::Accel(_)));
+    }
+
+    #[test]
+    fn highres_imu_is_already_si_and_unix_stamps_are_refused() {
+        let mut x = Extractor::new(ExtractConfig {
+            gyro_source: ImuSource::HighresImu,
+            ..Default::default()
+        });
+        let hr = |t| {
+            MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {
+                time_usec: t,
+                xacc: 0.5,
+                zacc: -9.81,
+                xgyro: 0.25,
+                ..Default::default()
+            })
+        };
+        let out = run(&mut x, AUTOPILOT, hr(7_250_000));
+        assert_eq!(out.len(), 2);
+        assert_eq!(out[0].t_s, 7.25);
+        assert_eq!(out[0].reading, Reading::Gyro([0.25, 0.0, 0.0]));
+        assert_eq!(out[1].reading, Reading::Accel([0.5, 0.0, -9.81]));
+        assert!(run(&mut x, AUTOPILOT, hr(1_700_000_000_000_000)).is_empty());
+        assert_eq!(x.stats().unix_time, 2);
+        assert_eq!(x.stats().unwanted_type, 0);
+    }
+
+    #[test]
+    fn other_senders_ports_and_types_are_counted_not_used() {
+        let mut x = Extractor::new(ExtractConfig {
+            system_id: Some(1),
+            ..Default::default()
+        });
+        let gcs = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let camera = MavHeader {
+            component_id: 100,
+            ..AUTOPILOT
+        };
+        let servo = |port| {
+            MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+                time_usec: 1_000_000,
+                servo1_raw: 1100,
+                servo2_raw: 1200,
+                servo3_raw: 1300,
+                servo4_raw: 1400,
+                servo5_raw: 1500,
+                port,
+                ..Default::default()
+            })
+        };
+        assert!(run(&mut x, gcs, raw_imu()).is_empty());
+        assert!(run(&mut x, camera, raw_imu()).is_empty());
+        assert!(run(&mut x, AUTOPILOT, servo(1)).is_empty());
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        assert!(run(&mut x, AUTOPILOT, hb).is_empty());
+        let out = run(&mut x, AUTOPILOT, servo(0));
+        assert_eq!(
+            out[0].reading,
+            Reading::Pwm([1100.0, 1200.0, 1300.0, 1400.0])
+        );
+        let s = x.stats();
+        assert_eq!(
+            (
+                s.messages,
+                s.other_system,
+                s.other_component,
+                s.other_port,
+                s.unwanted_type,
+                s.used
+            ),
+            (5, 1, 1, 1, 1, 1)
+        );
+    }
+
+    #[test]
+    fn a_nan_field_rejects_its_reading_only() {
+        let mut x = Extractor::new(ExtractConfig {
+            gyro_source: ImuSource::Attitude,
+            ..Default::default()
+        });
+        let out = run(&mut x, AUTOPILOT, attitude(1000, f32::NAN, 0.1));
+        assert_eq!(out.len(), 1, "the rates are fine");
+        assert!(matches!(out[0].reading, Reading::Gyro(_)));
+        let out = run(&mut x, AUTOPILOT, attitude(1100, 0.1, f32::INFINITY));
+        assert_eq!(out.len(), 1, "the angles are fine");
+        assert!(run(&mut x, AUTOPILOT, attitude(1200, f32::NAN, f32::NAN)).is_empty());
+        assert_eq!(x.stats().non_finite.get("ATTITUDE"), Some(&4));
+        assert_eq!(x.stats().unwanted_type, 0);
+    }
+
+    #[test]
+    fn servo_time_is_unwrapped_past_its_u32_microseconds() {
+        let mut x = Extractor::new(ExtractConfig::default());
+        // 4300 s of uptime: the u32 of microseconds wrapped once.
+        run(&mut x, AUTOPILOT, attitude(4_300_000, 0.0, 0.0));
+        let wrapped = (4_300_000_000u64 - (1u64 << 32)) as u32;
+        let msg = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+            time_usec: wrapped,
+            ..Default::default()
+        });
+        let out = run(&mut x, AUTOPILOT, msg);
+        assert!((out[0].t_s - 4300.0).abs() < 1e-6, "{}", out[0].t_s);
+        // Just before the wrap, against a reference just after it.
+        run(&mut x, AUTOPILOT, attitude(4_295_100, 0.0, 0.0));
+        let msg = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+            time_usec: 4_294_900_000,
+            ..Default::default()
+        });
+        let out = run(&mut x, AUTOPILOT, msg);
+        assert!((out[0].t_s - 4294.9).abs() < 1e-6, "{}", out[0].t_s);
+    }
+
+    #[test]
+    fn imu_sources_parse_from_their_names() {
+        for s in ImuSource::ALL {
+            assert_eq!(s.name().parse::<ImuSource>().unwrap(), s);
+        }
+        assert_eq!(
+            "SCALED_IMU2".parse::<ImuSource>().unwrap(),
+            ImuSource::ScaledImu2
+        );
+        assert!("gyro".parse::<ImuSource>().is_err());
+    }
+}

@@ -570,3 +570,245 @@ fn missing_dataflash(resampler: &Resampler, report: &ImportReport, cfg: &DfConfi
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::telemetry::dataflash::{encode_fmt, encode_record};
+    use crate::telemetry::tlog::TlogWriter;
+    use mavlink::dialects::ardupilotmega::{
+        ATTITUDE_DATA, RAW_IMU_DATA, SCALED_IMU2_DATA, SERVO_OUTPUT_RAW_DATA,
+    };
+    use mavlink::MavlinkVersion;
+
+    const AUTOPILOT: MavHeader = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+
+    /// `secs` of a hovering vehicle: ATTITUDE 20 Hz, RAW_IMU and SCALED_IMU2
+    /// 50 Hz, SERVO_OUTPUT_RAW 10 Hz, roll rate a slow sine, from boot time 5 s.
+    fn flight(secs: u32) -> Vec<(MavHeader, MavMessage)> {
+        let mut m = Vec::new();
+        for ms in (5000..5000 + secs * 1000).step_by(10) {
+            let t = ms as f64 / 1e3;
+            if ms % 50 == 0 {
+                m.push(MavMessage::ATTITUDE(ATTITUDE_DATA {
+                    time_boot_ms: ms,
+                    roll: (0.1 * t.sin()) as f32,
+                    yaw: 1.0,
+                    ..Default::default()
+                }));
+            }
+            if ms % 20 == 0 {
+                let gyro = (100.0 * t.cos()) as i16;
+                m.push(MavMessage::RAW_IMU(RAW_IMU_DATA {
+                    time_usec: ms as u64 * 1000,
+                    xgyro: gyro,
+                    zacc: -1000,
+                    ..Default::default()
+                }));
+                m.push(MavMessage::SCALED_IMU2(SCALED_IMU2_DATA {
+                    time_boot_ms: ms,
+                    xgyro: gyro,
+                    zacc: -1000,
+                    ..Default::default()
+                }));
+            }
+            if ms % 100 == 0 {
+                m.push(MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+                    time_usec: ms * 1000,
+                    servo1_raw: 1500,
+                    servo2_raw: 1510,
+                    servo3_raw: 1520,
+                    servo4_raw: 1530,
+                    ..Default::default()
+                }));
+            }
+        }
+        m.into_iter().map(|msg| (AUTOPILOT, msg)).collect()
+    }
+
+    fn unusable(r: Result<(FlightSeries, ImportReport), ImportError>) -> Box<ImportReport> {
+        match r {
+            Err(ImportError::Unusable(report)) => report,
+            Err(e) => panic!("expected an unusable import, got {e}"),
+            Ok(_) => panic!("expected an unusable import, got a series"),
+        }
+    }
+
+    fn temp_path(name: &str) -> std::path::PathBuf {
+        std::env::temp_dir().join(format!("uavdiag-import-{}-{name}", std::process::id()))
+    }
+
+    #[test]
+    fn messages_make_a_series_on_the_tick_with_a_report() {
+        let cfg = ImportConfig::default();
+        let (series, report) = series_from_messages(flight(20), &cfg).unwrap();
+        assert_eq!(series.rate_hz, 10.0);
+        assert!((series.t0_s - 5.0).abs() < 1e-9);
+        // 5.0 to 24.9 s: the last tick needs every stream at or after it.
+        assert_eq!(series.len(), 200);
+        assert_eq!(series.valid.iter().filter(|v| !**v).count(), 1);
+        assert_eq!(report.messages["ATTITUDE"], 400);
+        assert_eq!(report.messages["SERVO_OUTPUT_RAW"], 200);
+        assert_eq!(report.senders["1/1"], 2600);
+        assert_eq!(report.segments.len(), 1);
+        assert!(report.missing.is_empty() && report.problems().is_empty());
+        let s = &series.samples[100];
+        let t = series.time_of(100);
+        assert!((s[Var::RollRate.index()] as f64 - 0.1 * t.cos()).abs() < 2e-3);
+        assert!((s[Var::Roll.index()] as f64 - 0.1 * t.sin()).abs() < 1e-3);
+        assert!((s[Var::Az.index()] + 9.80665).abs() < 1e-5);
+        assert_eq!(s[Var::C3.index()], 1520.0);
+        let stream = report.resample.stream(Group::Gyro);
+        assert!((stream.rate_hz().unwrap() - 50.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_missing_gyro_source_is_an_error_that_says_what_to_try() {
+        let no_raw: Vec<_> = flight(5)
+            .into_iter()
+            .filter(|(_, m)| !matches!(m, MavMessage::RAW_IMU(_)))
+            .collect();
+        let report = unusable(series_from_messages(
+            no_raw.clone(),
+            &ImportConfig::default(),
+        ));
+        assert_eq!(report.missing.len(), 2);
+        let gyro = report.missing[0].to_string();
+        assert_eq!(
+            gyro,
+            "roll_rate, pitch_rate, yaw_rate, roll_acc, pitch_acc, yaw_acc: no RAW_IMU in this \
+             log (gyro source raw-imu); try --gyro scaled-imu2 or --gyro attitude"
+        );
+        assert!(report.missing[1]
+            .to_string()
+            .starts_with("ax, ay, az: no RAW_IMU"));
+        // The error message carries the reasons too.
+        let err = series_from_messages(no_raw.clone(), &ImportConfig::default()).unwrap_err();
+        assert!(err.to_string().contains("try --gyro scaled-imu2"), "{err}");
+        // Following the hint works.
+        let mut cfg = ImportConfig::default();
+        cfg.extract.gyro_source = ImuSource::ScaledImu2;
+        assert!(series_from_messages(no_raw, &cfg).is_ok());
+    }
+
+    #[test]
+    fn messages_from_another_component_are_named_in_the_reason() {
+        let elsewhere: Vec<_> = flight(3)
+            .into_iter()
+            .map(|(h, m)| match m {
+                MavMessage::ATTITUDE(_) => (
+                    MavHeader {
+                        component_id: 2,
+                        ..h
+                    },
+                    m,
+                ),
+                _ => (h, m),
+            })
+            .collect();
+        let report = unusable(series_from_messages(elsewhere, &ImportConfig::default()));
+        assert_eq!(
+            report.missing[0].to_string(),
+            "roll, pitch, yaw: 60 ATTITUDE in this log, none from component 1; see --sysid/--compid"
+        );
+    }
+
+    #[test]
+    fn a_tlog_file_imports_like_its_messages() {
+        let messages = flight(12);
+        let path = temp_path("flight.tlog");
+        let mut w = TlogWriter::new(Vec::new());
+        for (i, (h, m)) in messages.iter().enumerate() {
+            w.write(
+                1_700_000_000_000_000 + i as u64 * 500,
+                MavlinkVersion::V2,
+                *h,
+                m,
+            )
+            .unwrap();
+        }
+        std::fs::write(&path, w.into_inner()).unwrap();
+        let cfg = ImportConfig::default();
+        assert_eq!(detect_format(&path).unwrap(), LogFormat::Tlog);
+        let (from_file, report) = import_file(&path, &cfg).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        let (from_messages, _) = series_from_messages(messages, &cfg).unwrap();
+        assert_eq!(from_file.samples, from_messages.samples);
+        assert_eq!(from_file.valid, from_messages.valid);
+        assert_eq!(report.tlog.as_ref().unwrap().records, 1560);
+        assert!((report.duration_s().unwrap() - 1559.0 * 500e-6).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_bin_file_is_recognised_and_imported() {
+        let mut log = encode_fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns");
+        log.extend(encode_fmt(1, "ATT", "Qccc", "TimeUS,Roll,Pitch,Yaw"));
+        log.extend(encode_fmt(
+            2,
+            "IMU",
+            "Qffffff",
+            "TimeUS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ",
+        ));
+        log.extend(encode_fmt(3, "RCOU", "QHHHH", "TimeUS,C1,C2,C3,C4"));
+        for i in 0..100u64 {
+            let us = 1_000_000 + i * 40_000;
+            let mut imu = us.to_le_bytes().to_vec();
+            for v in [0.5f32, 0.0, 0.0, 0.0, 0.0, -9.8] {
+                imu.extend_from_slice(&v.to_le_bytes());
+            }
+            log.extend(encode_record(2, &imu));
+            if i % 2 == 0 {
+                let mut att = us.to_le_bytes().to_vec();
+                for v in [1000i16, 0, -9000] {
+                    att.extend_from_slice(&v.to_le_bytes());
+                }
+                log.extend(encode_record(1, &att));
+                let mut rcou = us.to_le_bytes().to_vec();
+                for v in [1100u16, 1200, 1300, 1400] {
+                    rcou.extend_from_slice(&v.to_le_bytes());
+                }
+                log.extend(encode_record(3, &rcou));
+            }
+        }
+        let path = temp_path("flight.bin");
+        std::fs::write(&path, &log).unwrap();
+        let result = import_file(&path, &ImportConfig::default());
+        std::fs::remove_file(&path).unwrap();
+        let (series, report) = result.unwrap();
+        assert_eq!(report.format, LogFormat::DataflashBin);
+        assert_eq!(report.messages["IMU"], 100);
+        assert_eq!(series.t0_s, 1.0);
+        let s = &series.samples[5];
+        assert!((s[Var::Roll.index()] - 10f32.to_radians()).abs() < 1e-6);
+        assert!((s[Var::Yaw.index()] + 90f32.to_radians()).abs() < 1e-6);
+        assert_eq!(s[Var::RollRate.index()], 0.5);
+        assert_eq!(s[Var::C4.index()], 1400.0);
+    }
+
+    #[test]
+    fn what_is_no_log_is_refused_by_name() {
+        let path = temp_path("notes.txt");
+        std::fs::write(&path, "hello, this is not a flight log\n").unwrap();
+        let err = import_file(&path, &ImportConfig::default()).unwrap_err();
+        std::fs::write(&path, "").unwrap();
+        let empty = import_file(&path, &ImportConfig::default()).unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        assert!(matches!(err, ImportError::UnknownFormat { .. }));
+        assert!(err.to_string().contains("starts with 68 65 6c 6c"), "{err}");
+        assert!(empty.to_string().contains("the file is empty"), "{empty}");
+        let missing = import_file(&temp_path("nope.tlog"), &ImportConfig::default()).unwrap_err();
+        assert!(matches!(missing, ImportError::Io { .. }), "{missing}");
+    }
+
+    #[test]
+    fn a_bad_resample_config_is_refused_before_reading() {
+        let mut cfg = ImportConfig::default();
+        cfg.resample.rate_hz = 200.0;
+        let err = series_from_messages(flight(1), &cfg).unwrap_err();
+        assert!(err.to_string().contains("rate_hz = 200"), "{err}");
+    }
+}
