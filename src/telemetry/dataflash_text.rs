@@ -4,7 +4,8 @@
 //! Values are already in display units (no ×0.01 scaling as in `.bin`).
 //!
 //! Lines that match no declared format are skipped and counted, so a damaged
-//! or truncated file is read up to where it breaks.
+//! or truncated file is read up to where it breaks; a last line without its
+//! newline is taken as cut short (its last number could be) and skipped.
 
 use std::io::{self, BufRead};
 
@@ -145,6 +146,10 @@ impl<R: BufRead> DfSource for DataflashTextReader<R> {
             }
             let offset = self.offset;
             self.offset += len;
+            if self.line.last() != Some(&b'\n') {
+                // The file ends inside this line: its last value may be cut short.
+                return Ok(Some(self.stats.skip(offset, len, SkipReason::Truncated)));
+            }
             while self.line.last().is_some_and(|b| b.is_ascii_whitespace()) {
                 self.line.pop();
             }
@@ -214,5 +219,26 @@ mod tests {
         assert_eq!(stats.non_finite.get("IMU"), Some(&1));
         assert_eq!(stats.bad_lines, 2);
         assert_eq!(r.format(131).unwrap().column("GyrZ"), Some(3));
+    }
+
+    #[test]
+    fn a_last_line_cut_short_is_not_read_as_a_shorter_number() {
+        let log = "FMT, 131, 11, IMU, If, TimeMS,GyrX\nIMU, 100, 0.5\nIMU, 120, 0.2";
+        let cut = &log[..log.len() - 1]; // "IMU, 120, 0." would parse as 0
+        let mut r = DataflashTextReader::new(cut.as_bytes());
+        let mut items = Vec::new();
+        while let Some(item) = r.next_item().unwrap() {
+            items.push(item);
+        }
+        assert_eq!(items.len(), 3);
+        assert!(matches!(
+            items[2],
+            DfItem::Skipped {
+                reason: SkipReason::Truncated,
+                len: 12,
+                ..
+            }
+        ));
+        assert_eq!(r.stats().truncated, 1);
     }
 }
