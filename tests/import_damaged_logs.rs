@@ -2,7 +2,7 @@
 //! a byte flipped. The readers must read up to the damage, count it, pick up
 //! again after it, and lose nothing else.
 
-use std::path::{Path, PathBuf};
+mod import_common;
 
 use mavlink::Message;
 
@@ -12,18 +12,7 @@ use uavdiag::telemetry::import::{import_file, ImportConfig};
 use uavdiag::telemetry::tlog::{CorruptKind, TlogItem, TlogReader, TlogRecord};
 
 fn real(name: &str) -> Vec<u8> {
-    let mut dirs = Vec::new();
-    if let Some(d) = std::env::var_os("UAVDIAG_REAL_DATA") {
-        dirs.push(PathBuf::from(d));
-    }
-    dirs.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real"));
-    dirs.push(PathBuf::from("/work/shared/data/real"));
-    let path = dirs
-        .iter()
-        .map(|d| d.join(name))
-        .find(|p| p.is_file())
-        .unwrap_or_else(|| panic!("{name} not found in any of {dirs:?}; set UAVDIAG_REAL_DATA"));
-    std::fs::read(path).unwrap()
+    std::fs::read(import_common::real(name)).unwrap()
 }
 
 /// Deterministic bytes that look a little like both formats.

@@ -6,9 +6,12 @@
 //! A second set of checks pins the headline numbers obtained that way, so they
 //! hold without Python too.
 
-use std::path::{Path, PathBuf};
+mod import_common;
+
+use std::path::Path;
 use std::process::Command;
 
+use import_common::real;
 use serde_json::Value;
 use uavdiag::series::FlightSeries;
 use uavdiag::telemetry::import::{import_file, ImportConfig, ImportReport};
@@ -18,21 +21,6 @@ use uavdiag::variables::{Var, N_VARS};
 const TLOG: &str = "dronekit_flight_replay_2015-07-05_quad.tlog";
 const BIN: &str = "forum_log_0038_mechanical_failure_quad.bin";
 const LOG: &str = "loganalyzer_nan_ac311_quad.log";
-
-/// The real logs: $UAVDIAG_REAL_DATA, else `../shared/data/real` beside the
-/// repository (CI), else /work/shared/data/real (development).
-fn real(name: &str) -> PathBuf {
-    let mut dirs = Vec::new();
-    if let Some(d) = std::env::var_os("UAVDIAG_REAL_DATA") {
-        dirs.push(PathBuf::from(d));
-    }
-    dirs.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real"));
-    dirs.push(PathBuf::from("/work/shared/data/real"));
-    dirs.iter()
-        .map(|d| d.join(name))
-        .find(|p| p.is_file())
-        .unwrap_or_else(|| panic!("{name} not found in any of {dirs:?}; set UAVDIAG_REAL_DATA"))
-}
 
 fn import(name: &str, cfg: &ImportConfig) -> (FlightSeries, ImportReport) {
     let path = real(name);

@@ -182,7 +182,8 @@ impl StreamStats {
 
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct ResampleStats {
-    /// Indexed by [`Group`].
+    /// Indexed by [`Group`] (in JSON: by group name).
+    #[serde(serialize_with = "by_group_name")]
     pub streams: [StreamStats; 4],
     /// Observations dropped for a NaN or infinite value or time.
     pub non_finite: u64,
@@ -194,6 +195,13 @@ pub struct ResampleStats {
     pub invalid_ticks: u64,
     /// Runs of ticks in which some group was silent longer than `max_gap_s`.
     pub gaps: u64,
+}
+
+fn by_group_name<S: serde::Serializer>(
+    streams: &[StreamStats; 4],
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    s.collect_map(Group::ALL.iter().map(|g| (g.name(), &streams[*g as usize])))
 }
 
 impl ResampleStats {
