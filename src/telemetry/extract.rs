@@ -196,13 +196,15 @@ impl Extractor {
         }
         let before = out.len();
         let rejected_before = self.stats.rejected;
-        let src = self.cfg.gyro_source;
         let name = msg.message_name();
+        // Whether this message is the configured source of rates / accelerations.
+        let gyro_here = self.cfg.gyro_source.gyro_message() == name;
+        let accel_here = self.cfg.gyro_source.accel_message() == name;
         match msg {
             MavMessage::ATTITUDE(m) => {
                 let t = self.boot_ms(m.time_boot_ms);
                 self.emit(out, name, t, Reading::Attitude([m.roll, m.pitch, m.yaw]));
-                if src == ImuSource::Attitude {
+                if gyro_here {
                     let rates = [m.rollspeed, m.pitchspeed, m.yawspeed];
                     self.emit(out, name, t, Reading::Gyro(rates));
                 }
@@ -219,30 +221,31 @@ impl Extractor {
             MavMessage::RAW_IMU(m) => {
                 let t = self.boot_us(m.time_usec);
                 let imu = [m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro];
-                self.emit_scaled_imu(out, name, t, imu, src == ImuSource::RawImu, true);
+                self.emit_scaled_imu(out, name, t, imu, gyro_here, accel_here);
             }
             MavMessage::SCALED_IMU(m) => {
                 let t = self.boot_ms(m.time_boot_ms);
                 let imu = [m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro];
-                let wanted = src == ImuSource::ScaledImu;
-                self.emit_scaled_imu(out, name, t, imu, wanted, false);
+                self.emit_scaled_imu(out, name, t, imu, gyro_here, accel_here);
             }
             MavMessage::SCALED_IMU2(m) => {
                 let t = self.boot_ms(m.time_boot_ms);
                 let imu = [m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro];
-                let wanted = src == ImuSource::ScaledImu2;
-                self.emit_scaled_imu(out, name, t, imu, wanted, false);
+                self.emit_scaled_imu(out, name, t, imu, gyro_here, accel_here);
             }
             MavMessage::SCALED_IMU3(m) => {
                 let t = self.boot_ms(m.time_boot_ms);
                 let imu = [m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro];
-                let wanted = src == ImuSource::ScaledImu3;
-                self.emit_scaled_imu(out, name, t, imu, wanted, false);
+                self.emit_scaled_imu(out, name, t, imu, gyro_here, accel_here);
             }
-            MavMessage::HIGHRES_IMU(m) if src == ImuSource::HighresImu => {
+            MavMessage::HIGHRES_IMU(m) if gyro_here || accel_here => {
                 let t = self.boot_us(m.time_usec);
-                self.emit(out, name, t, Reading::Gyro([m.xgyro, m.ygyro, m.zgyro]));
-                self.emit(out, name, t, Reading::Accel([m.xacc, m.yacc, m.zacc]));
+                if gyro_here {
+                    self.emit(out, name, t, Reading::Gyro([m.xgyro, m.ygyro, m.zgyro]));
+                }
+                if accel_here {
+                    self.emit(out, name, t, Reading::Accel([m.xacc, m.yacc, m.zacc]));
+                }
             }
             _ => {}
         }
@@ -258,24 +261,21 @@ impl Extractor {
     }
 
     /// RAW_IMU / SCALED_IMU*: accelerations in milli-g, rates in mrad/s.
-    /// `wanted` says the configured source is this message; RAW_IMU also
-    /// gives the accelerations when the rates come from ATTITUDE.
     fn emit_scaled_imu(
         &mut self,
         out: &mut Vec<Observation>,
         name: &'static str,
         t: Option<f64>,
         imu: [i16; 6],
-        wanted: bool,
-        is_raw_imu: bool,
+        gyro: bool,
+        accel: bool,
     ) {
-        let accel_wanted = wanted || (is_raw_imu && self.cfg.gyro_source == ImuSource::Attitude);
         let si = |k: usize, scale: f64| (imu[k] as f64 * scale) as f32;
-        if wanted {
+        if gyro {
             let rates = [si(3, 1e-3), si(4, 1e-3), si(5, 1e-3)];
             self.emit(out, name, t, Reading::Gyro(rates));
         }
-        if accel_wanted {
+        if accel {
             let acc = [si(0, G / 1e3), si(1, G / 1e3), si(2, G / 1e3)];
             self.emit(out, name, t, Reading::Accel(acc));
         }
