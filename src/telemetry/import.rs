@@ -439,6 +439,13 @@ impl SeriesBuilder {
     }
 }
 
+/// Groups of which the resampler never accepted an observation.
+fn never_delivered(resampler: &Resampler) -> impl Iterator<Item = Group> + '_ {
+    Group::ALL
+        .into_iter()
+        .filter(|&g| resampler.stats().stream(g).accepted == 0)
+}
+
 /// Groups that never delivered an observation, explained for MAVLink.
 fn missing_mavlink(
     resampler: &Resampler,
@@ -487,19 +494,13 @@ fn missing_mavlink(
         }
     };
     let mut out = Vec::new();
-    for g in resampler.missing_groups() {
-        if resampler.stats().stream(g).accepted > 0 {
-            continue; // delivered before the last reset
-        }
+    for g in never_delivered(resampler) {
         let reason = match g {
-            Group::Pwm => {
-                let ports = if count("SERVO_OUTPUT_RAW", true) > 0 {
-                    " on port 0"
-                } else {
-                    ""
-                };
-                explain("SERVO_OUTPUT_RAW", ports)
-            }
+            Group::Pwm if count("SERVO_OUTPUT_RAW", true) > 0 => format!(
+                "the {} SERVO_OUTPUT_RAW from {from} are all for servo ports other than 0 (motors 1..4)",
+                count("SERVO_OUTPUT_RAW", true)
+            ),
+            Group::Pwm => explain("SERVO_OUTPUT_RAW", ""),
             Group::Attitude => explain("ATTITUDE", ""),
             Group::Gyro => {
                 let src = format!(" (gyro source {})", cfg.gyro_source);
@@ -544,10 +545,7 @@ fn missing_dataflash(resampler: &Resampler, report: &ImportReport, cfg: &DfConfi
         .map(|(name, cols)| format!("; {name} has {cols}"))
         .collect();
     let mut out = Vec::new();
-    for g in resampler.missing_groups() {
-        if resampler.stats().stream(g).accepted > 0 {
-            continue;
-        }
+    for g in never_delivered(resampler) {
         let reason = match g {
             Group::Pwm => "no RCOU (C1..C4 or Chan1..Chan4) in this log".to_string(),
             Group::Attitude => "no ATT in this log".to_string(),
@@ -714,6 +712,26 @@ mod tests {
         assert_eq!(
             report.missing[0].to_string(),
             "roll, pitch, yaw: 60 ATTITUDE in this log, none from component 1; see --sysid/--compid"
+        );
+    }
+
+    #[test]
+    fn servo_outputs_on_another_port_are_named_in_the_reason() {
+        let port1: Vec<_> = flight(3)
+            .into_iter()
+            .map(|(h, m)| match m {
+                MavMessage::SERVO_OUTPUT_RAW(d) => (
+                    h,
+                    MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA { port: 1, ..d }),
+                ),
+                m => (h, m),
+            })
+            .collect();
+        let report = unusable(series_from_messages(port1, &ImportConfig::default()));
+        assert_eq!(
+            report.missing[0].to_string(),
+            "c1, c2, c3, c4: the 30 SERVO_OUTPUT_RAW from component 1 are all for servo ports \
+             other than 0 (motors 1..4)"
         );
     }
 
