@@ -23,6 +23,8 @@ enum Command {
     Plot(uavdiag::plot::PlotArgs),
     /// Ask a running uavdiag for its status over MAVLink and print it.
     Status(uavdiag::diagnosis::client::StatusArgs),
+    /// Show what a log contains and what the import makes of it.
+    Inspect(uavdiag::telemetry::inspect::InspectArgs),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +33,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Plot(args) => uavdiag::plot::run_cli(args),
         Command::Status(args) => uavdiag::diagnosis::client::run_cli(args),
+        Command::Inspect(args) => uavdiag::telemetry::inspect::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
