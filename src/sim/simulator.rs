@@ -1,0 +1,338 @@
+//! The simulated vehicle: airframe, wind, sensors, estimator, flight plan,
+//! controller and telemetry stepped together at the physics rate. A live
+//! vehicle drives it with `run` at wall-clock pace; `fly` runs a whole
+//! flight offline.
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use nalgebra::Vector3;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use super::airframe::{actuator_to_pwm, thrust_to_actuator, Airframe};
+use super::config::{AirframeSpec, SimConfig};
+use super::controller::{Controller, Feedback, PWM_DISARMED};
+use super::dynamics::RigidBody;
+use super::estimator::AttitudeEstimator;
+use super::flight_plan::{FlightMode, FlightPlan, VehicleView};
+use super::mavlink_out::{message, Scheduler, Stream, Telemetry};
+use super::mission::WaypointEvent;
+use super::motors::Motors;
+use super::sensors::Imu;
+use super::truth::TruthSample;
+use super::wind::Wind;
+use super::SimError;
+
+/// A whole flight: the messages in time order with their vehicle time, and
+/// the truth every `truth_every` steps.
+#[derive(Debug, Clone)]
+pub struct SimFlight {
+    pub airframe: Airframe,
+    pub messages: Vec<(f64, MavMessage)>,
+    pub truth: Vec<TruthSample>,
+    /// Mission maneuvers as flown (empty for a manual flight).
+    pub events: Vec<WaypointEvent>,
+    /// Vehicle clock at the start and end (s since boot).
+    pub start_s: f64,
+    pub end_s: f64,
+    pub source: String,
+}
+
+/// Fly `cfg` from start to end.
+pub fn fly(cfg: SimConfig) -> Result<SimFlight, SimError> {
+    let mut sim = Simulator::new(cfg)?;
+    let every = sim.cfg.truth_every;
+    let steps = (sim.cfg.duration_s * sim.cfg.physics_hz).round() as u64;
+    let mut messages = Vec::with_capacity((sim.cfg.duration_s * 110.0) as usize);
+    let mut truth = Vec::new();
+    if every > 0 {
+        truth.reserve((steps as usize) / every + 1);
+    }
+    for k in 0..steps {
+        let sample = sim.step(&mut |t, m| messages.push((t, m)))?;
+        if every > 0 && k % every as u64 == 0 {
+            truth.push(sample.clone());
+        }
+    }
+    Ok(SimFlight {
+        airframe: sim.airframe.clone(),
+        events: sim.events().to_vec(),
+        start_s: sim.start_s(),
+        end_s: sim.time_s(),
+        source: sim.source(),
+        messages,
+        truth,
+    })
+}
+
+/// Independent random streams per concern, so that (say) changing a message
+/// rate does not change the flight.
+fn sub_rng(seed: u64, stream: u64) -> StdRng {
+    // splitmix64 of the pair.
+    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    StdRng::seed_from_u64(z ^ (z >> 31))
+}
+
+pub struct Simulator {
+    cfg: SimConfig,
+    airframe: Airframe,
+    body: RigidBody,
+    motors: Motors,
+    wind: Wind,
+    air_vel: Vector3<f64>,
+    imu: Imu,
+    estimator: AttitudeEstimator,
+    controller: Controller,
+    plan: FlightPlan,
+    scheduler: Scheduler,
+    dt: f64,
+    steps: u64,
+    boot_offset_s: f64,
+    unix_at_boot_us: u64,
+    pwm: [u16; 4],
+    armed: bool,
+    mode: FlightMode,
+    due: Vec<(f64, Stream)>,
+}
+
+impl Simulator {
+    pub fn new(cfg: SimConfig) -> Result<Simulator, SimError> {
+        cfg.validate()?;
+        let seed = cfg.seed;
+        let airframe = match &cfg.airframe {
+            AirframeSpec::Random => Airframe::random(&mut sub_rng(seed, 1)),
+            AirframeSpec::Given(a) => (**a).clone(),
+        };
+        let mut misc = sub_rng(seed, 7);
+        let boot_offset_s = cfg
+            .boot_offset_s
+            .unwrap_or_else(|| misc.random_range(5.0..60.0));
+        // Some day of 2024.
+        let unix_at_boot_us =
+            (1_704_067_200.0 + misc.random_range(0.0..365.0 * 86400.0)) as u64 * 1_000_000;
+        let yaw = misc.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let cruise_alt = misc.random_range(5.0..15.0);
+
+        let airborne = !cfg.takeoff;
+        let (body, motors, pwm) = if airborne {
+            let pwm = actuator_to_pwm(thrust_to_actuator(
+                airframe.hover_throttle,
+                airframe.thrust_expo,
+            ));
+            (
+                RigidBody::hovering(cruise_alt, yaw),
+                Motors::at_speed(airframe.hover_omega()),
+                [pwm.round() as u16; 4],
+            )
+        } else {
+            (
+                RigidBody::on_ground(yaw),
+                Motors::stopped(),
+                [PWM_DISARMED; 4],
+            )
+        };
+        let plan = FlightPlan::new(
+            cfg.profile,
+            cfg.duration_s,
+            airborne,
+            cfg.landing,
+            cruise_alt,
+            airframe.hover_throttle,
+            sub_rng(seed, 5),
+        );
+        let dt = 1.0 / cfg.physics_hz;
+        Ok(Simulator {
+            wind: Wind::new(cfg.wind.clone(), sub_rng(seed, 2)),
+            imu: Imu::new(sub_rng(seed, 3)),
+            estimator: AttitudeEstimator::new(sub_rng(seed, 4)),
+            scheduler: Scheduler::new(&cfg.rates, boot_offset_s, sub_rng(seed, 6)),
+            controller: Controller::new(&airframe),
+            air_vel: Vector3::zeros(),
+            airframe,
+            body,
+            motors,
+            plan,
+            dt,
+            steps: 0,
+            boot_offset_s,
+            unix_at_boot_us,
+            pwm,
+            armed: airborne,
+            mode: if airborne && cfg.profile != super::Profile::Manual {
+                FlightMode::Auto
+            } else {
+                FlightMode::Stabilize
+            },
+            due: Vec::new(),
+            cfg,
+        })
+    }
+
+    pub fn airframe(&self) -> &Airframe {
+        &self.airframe
+    }
+
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    /// Vehicle clock now (s since boot).
+    pub fn time_s(&self) -> f64 {
+        self.boot_offset_s + self.flight_time_s()
+    }
+
+    /// Vehicle clock at the start of the simulation.
+    pub fn start_s(&self) -> f64 {
+        self.boot_offset_s
+    }
+
+    /// Seconds since the start of the simulation.
+    pub fn flight_time_s(&self) -> f64 {
+        self.steps as f64 * self.dt
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    pub fn mode(&self) -> FlightMode {
+        self.mode
+    }
+
+    pub fn events(&self) -> &[WaypointEvent] {
+        self.plan.mission().events()
+    }
+
+    pub fn source(&self) -> String {
+        format!("sim seed={} profile={:?}", self.cfg.seed, self.cfg.profile).to_lowercase()
+    }
+
+    /// Run until the vehicle clock reaches `until_s`, handing every message
+    /// to `sink` with its send time.
+    pub fn run(
+        &mut self,
+        until_s: f64,
+        sink: &mut dyn FnMut(f64, MavMessage),
+    ) -> Result<(), SimError> {
+        while self.time_s() + 0.5 * self.dt < until_s {
+            self.step(sink)?;
+        }
+        Ok(())
+    }
+
+    /// One physics step: send what is due within it (sampled now), fly the
+    /// controller, integrate. Returns the truth of the step.
+    pub fn step(&mut self, sink: &mut dyn FnMut(f64, MavMessage)) -> Result<TruthSample, SimError> {
+        let tv = self.time_s();
+        self.send_due(tv, sink);
+
+        let view = VehicleView {
+            t_s: self.flight_time_s(),
+            pos: self.body.pos,
+            vel: self.body.vel,
+            yaw: self.estimator.attitude(&self.body).euler_angles().2,
+            landed: self.body.landed,
+        };
+        let plan = self.plan.update(&view, self.dt);
+        self.armed = plan.armed;
+        self.mode = plan.mode;
+        let feedback = Feedback {
+            att: self.estimator.attitude(&self.body),
+            gyro: self
+                .imu
+                .sample(&self.airframe, &self.body, &self.motors, 0.0, true)
+                .gyro,
+            pos: self.body.pos,
+            vel: self.body.vel,
+            landed: self.body.landed,
+        };
+        self.pwm = self.controller.update(&plan.command, &feedback, self.dt);
+
+        let before = self.body.clone();
+        self.motors.update(&self.airframe, &self.pwm, self.dt);
+        self.air_vel = self.wind.update(self.flight_time_s(), self.dt);
+        let loads = RigidBody::loads(&self.airframe, &self.motors, self.air_vel, self.body.vel);
+        self.body.step(&self.airframe, &loads, self.dt);
+        self.imu.update_bias(self.dt);
+        self.estimator.update(self.dt);
+        self.steps += 1;
+        self.check_finite(tv)?;
+
+        let (r, p, y) = before.euler();
+        Ok(TruthSample {
+            t_s: tv,
+            pos: before.pos.into(),
+            vel: before.vel.into(),
+            acc: self.body.acc.into(),
+            euler: [r, p, y],
+            rates: before.rates.into(),
+            ang_acc: self.body.ang_acc.into(),
+            specific_force: self.body.specific_force.into(),
+            motor_omega: self.motors.omega,
+            motor_thrust: loads.thrust,
+            torque: loads.torque.into(),
+            pwm: self.pwm,
+            wind: self.air_vel.into(),
+            armed: self.armed,
+            landed: before.landed,
+            mode: self.mode,
+        })
+    }
+
+    fn send_due(&mut self, tv: f64, sink: &mut dyn FnMut(f64, MavMessage)) {
+        self.due.clear();
+        self.scheduler.due_before(tv + self.dt, &mut self.due);
+        if self.due.is_empty() {
+            return;
+        }
+        let est = self.estimator.attitude(&self.body);
+        let (r, p, y) = est.euler_angles();
+        let rates = self
+            .imu
+            .sample(&self.airframe, &self.body, &self.motors, 0.0, true)
+            .gyro;
+        let tm = Telemetry {
+            euler: Vector3::new(r, p, y),
+            rates,
+            pwm: self.pwm,
+            armed: self.armed,
+            mode: self.mode,
+            altitude_m: self.body.altitude(),
+            unix_at_boot_us: self.unix_at_boot_us,
+        };
+        for i in 0..self.due.len() {
+            let (ts, stream) = self.due[i];
+            // Never before now: a send scheduled (with jitter) before the
+            // start of the flight goes out at its start.
+            let ts = ts.max(tv);
+            let imu = stream.samples_imu().then(|| {
+                self.imu
+                    .sample(&self.airframe, &self.body, &self.motors, ts - tv, false)
+            });
+            sink(ts, message(stream, ts, &tm, imu.as_ref()));
+        }
+    }
+
+    fn check_finite(&self, tv: f64) -> Result<(), SimError> {
+        let b = &self.body;
+        let checks: [(&'static str, bool); 5] = [
+            ("position", b.pos.iter().all(|x| x.is_finite())),
+            ("velocity", b.vel.iter().all(|x| x.is_finite())),
+            ("attitude", b.att.coords.iter().all(|x| x.is_finite())),
+            ("body rates", b.rates.iter().all(|x| x.is_finite())),
+            (
+                "rotor speeds",
+                self.motors.omega.iter().all(|x| x.is_finite()),
+            ),
+        ];
+        match checks.iter().find(|(_, ok)| !ok) {
+            Some((what, _)) => Err(SimError::Diverged { t_s: tv, what }),
+            None => Ok(()),
+        }
+    }
+}
