@@ -1,6 +1,6 @@
 //! The autopilot's mission: the paper's maneuvers (translation, rotation,
 //! circle, ascent, descent, hover) drawn at random and flown one after the
-//! other as smooth trajectories (trapezoidal speed profiles), each checked
+//! other as smooth trajectories (jerk-limited speed profiles), each checked
 //! off when the vehicle has actually reached its end point.
 
 use nalgebra::Vector3;
@@ -16,6 +16,8 @@ use super::shaping::wrap_pi;
 const ACCEL_XY: f64 = 2.0;
 const ACCEL_Z: f64 = 1.0;
 const YAW_ACCEL: f64 = 0.8;
+/// AUTO's yaw slew rate (rad/s).
+const YAW_SLEW: f64 = 0.8;
 /// How close counts as reached (m, m, rad, m/s).
 const REACH_XY_M: f64 = 1.0;
 const REACH_Z_M: f64 = 0.7;
@@ -64,9 +66,11 @@ pub struct WaypointEvent {
     pub outcome: Outcome,
 }
 
-/// Distance along a path with a trapezoidal speed profile.
+/// Distance along a path with a jerk-limited speed profile, as ArduPilot's
+/// S-curves: the acceleration rises and falls as a raised cosine (peak
+/// `a_max`), cruises at `v_max`, and mirrors that to a stop.
 #[derive(Debug, Clone, Copy)]
-struct Trapezoid {
+struct SCurve {
     dist: f64,
     v: f64,
     a: f64,
@@ -74,22 +78,40 @@ struct Trapezoid {
     t_total: f64,
 }
 
-impl Trapezoid {
-    fn new(dist: f64, v_max: f64, a_max: f64) -> Trapezoid {
+impl SCurve {
+    fn new(dist: f64, v_max: f64, a_max: f64) -> SCurve {
         let dist = dist.max(0.0);
-        let (v, t_acc, t_cruise) = if v_max * v_max / a_max > dist {
-            let v = (dist * a_max).sqrt();
-            (v, v / a_max, 0.0)
+        // Speeding up to v over t_acc = 2v/a covers v²/a.
+        let v = if 2.0 * v_max * v_max / a_max > dist {
+            (dist * a_max / 2.0).sqrt()
         } else {
-            (v_max, v_max / a_max, (dist - v_max * v_max / a_max) / v_max)
+            v_max
         };
-        Trapezoid {
+        let t_acc = if v > 0.0 { 2.0 * v / a_max } else { 0.0 };
+        let d_acc = if a_max > 0.0 { v * v / a_max } else { 0.0 };
+        let t_cruise = if v > 0.0 {
+            (dist - 2.0 * d_acc).max(0.0) / v
+        } else {
+            0.0
+        };
+        SCurve {
             dist,
             v,
             a: a_max,
             t_acc,
             t_total: 2.0 * t_acc + t_cruise,
         }
+    }
+
+    /// Distance, speed, acceleration over the speeding-up part.
+    fn ramp(&self, t: f64) -> (f64, f64, f64) {
+        let w = std::f64::consts::TAU / self.t_acc;
+        let (sw, cw) = (w * t).sin_cos();
+        (
+            0.5 * self.a * (0.5 * t * t + (cw - 1.0) / (w * w)),
+            0.5 * self.a * (t - sw / w),
+            0.5 * self.a * (1.0 - cw),
+        )
     }
 
     /// Distance, speed, acceleration at time `t` from the start.
@@ -100,38 +122,41 @@ impl Trapezoid {
         if t >= self.t_total {
             return (self.dist, 0.0, 0.0);
         }
-        let d_acc = 0.5 * self.a * self.t_acc * self.t_acc;
         if t < self.t_acc {
-            (0.5 * self.a * t * t, self.a * t, self.a)
+            self.ramp(t)
         } else if t < self.t_total - self.t_acc {
+            let (d_acc, _, _) = self.ramp(self.t_acc);
             (d_acc + self.v * (t - self.t_acc), self.v, 0.0)
         } else {
-            let r = self.t_total - t;
-            (self.dist - 0.5 * self.a * r * r, self.a * r, -self.a)
+            let (s, v, a) = self.ramp(self.t_total - t);
+            (self.dist - s, v, -a)
         }
     }
 }
 
 #[derive(Debug, Clone, Copy)]
 enum Trajectory {
+    /// A straight line; the nose turns by `turn` (signed) meanwhile.
     Line {
         from: Vector3<f64>,
         to: Vector3<f64>,
-        yaw: f64,
-        profile: Trapezoid,
+        profile: SCurve,
+        yaw0: f64,
+        turn: f64,
+        yaw_profile: SCurve,
     },
     Circle {
         center: Vector3<f64>,
         radius: f64,
         phi0: f64,
         sign: f64,
-        profile: Trapezoid,
+        profile: SCurve,
     },
     Yaw {
         pos: Vector3<f64>,
         yaw0: f64,
         sign: f64,
-        profile: Trapezoid,
+        profile: SCurve,
     },
     Hold {
         pos: Vector3<f64>,
@@ -143,9 +168,12 @@ enum Trajectory {
 impl Trajectory {
     fn duration(&self) -> f64 {
         match self {
-            Trajectory::Line { profile, .. }
-            | Trajectory::Circle { profile, .. }
-            | Trajectory::Yaw { profile, .. } => profile.t_total,
+            Trajectory::Line {
+                profile,
+                yaw_profile,
+                ..
+            } => profile.t_total.max(yaw_profile.t_total),
+            Trajectory::Circle { profile, .. } | Trajectory::Yaw { profile, .. } => profile.t_total,
             Trajectory::Hold { length_s, .. } => *length_s,
         }
     }
@@ -155,8 +183,10 @@ impl Trajectory {
             Trajectory::Line {
                 from,
                 to,
-                yaw,
                 profile,
+                yaw0,
+                turn,
+                yaw_profile,
             } => {
                 let (s, v, a) = profile.at(t);
                 let d = to - from;
@@ -165,12 +195,13 @@ impl Trajectory {
                 } else {
                     Vector3::zeros()
                 };
+                let (ys, yv, _) = yaw_profile.at(t);
                 PosTarget {
                     pos: from + dir * s,
                     vel: dir * v,
                     acc: dir * a,
-                    yaw,
-                    yaw_rate: 0.0,
+                    yaw: wrap_pi(yaw0 + turn.signum() * ys),
+                    yaw_rate: turn.signum() * yv,
                 }
             }
             Trajectory::Circle {
@@ -276,12 +307,7 @@ impl MissionRunner {
         self.begin(
             v.t_s,
             ManeuverKind::Takeoff,
-            Trajectory::Line {
-                from,
-                to,
-                yaw: v.yaw,
-                profile: Trapezoid::new(alt, speed, ACCEL_Z),
-            },
+            line(from, to, SCurve::new(alt, speed, ACCEL_Z), v.yaw, v.yaw),
         );
     }
 
@@ -376,16 +402,10 @@ impl MissionRunner {
                     break to;
                 }
             };
+            // WP_YAW_BEHAVIOR: face the next waypoint.
             let course = (to.y - p.y).atan2(to.x - p.x);
-            (
-                ManeuverKind::Translation,
-                Trajectory::Line {
-                    from: p,
-                    to,
-                    yaw: course,
-                    profile: Trapezoid::new((to - p).norm(), r.random_range(2.0..7.0), ACCEL_XY),
-                },
-            )
+            let profile = SCurve::new((to - p).norm(), r.random_range(2.0..7.0), ACCEL_XY);
+            (ManeuverKind::Translation, line(p, to, profile, yaw, course))
         } else if pick < 0.45 {
             let angle = r.random_range(45f64..270.0).to_radians();
             let rate = r.random_range(20f64..60.0).to_radians();
@@ -395,7 +415,7 @@ impl MissionRunner {
                     pos: p,
                     yaw0: yaw,
                     sign: sign(r),
-                    profile: Trapezoid::new(angle, rate, YAW_ACCEL),
+                    profile: SCurve::new(angle, rate, YAW_ACCEL),
                 },
             )
         } else if pick < 0.6 {
@@ -413,7 +433,7 @@ impl MissionRunner {
                     radius,
                     phi0: yaw + std::f64::consts::PI,
                     sign: sign(r),
-                    profile: Trapezoid::new(arc, speed, (speed * speed / radius).min(ACCEL_XY)),
+                    profile: SCurve::new(arc, speed, (speed * speed / radius).min(ACCEL_XY)),
                 },
             )
         } else if pick < 0.84 {
@@ -442,12 +462,13 @@ impl MissionRunner {
                 } else {
                     ManeuverKind::Descent
                 },
-                Trajectory::Line {
-                    from: p,
+                line(
+                    p,
                     to,
+                    SCurve::new((to_alt - alt).abs(), speed, ACCEL_Z),
                     yaw,
-                    profile: Trapezoid::new((to_alt - alt).abs(), speed, ACCEL_Z),
-                },
+                    yaw,
+                ),
             )
         } else {
             return self.begin_hold(v.t_s, p, yaw);
@@ -465,6 +486,20 @@ impl MissionRunner {
     }
 }
 
+/// A line from `from` to `to`, turning the nose from `yaw0` to `yaw1` at
+/// the auto-yaw slew rate meanwhile.
+fn line(from: Vector3<f64>, to: Vector3<f64>, profile: SCurve, yaw0: f64, yaw1: f64) -> Trajectory {
+    let turn = wrap_pi(yaw1 - yaw0);
+    Trajectory::Line {
+        from,
+        to,
+        profile,
+        yaw0,
+        turn,
+        yaw_profile: SCurve::new(turn.abs(), YAW_SLEW, YAW_ACCEL),
+    }
+}
+
 fn reached(end: &PosTarget, v: &VehicleView) -> bool {
     let d = end.pos - v.pos;
     d.xy().norm() < REACH_XY_M
@@ -478,9 +513,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn trapezoid_covers_the_distance_smoothly() {
+    fn s_curve_covers_the_distance_smoothly() {
         for (d, v, a) in [(30.0, 5.0, 2.0), (2.0, 5.0, 2.0), (0.0, 1.0, 1.0)] {
-            let p = Trapezoid::new(d, v, a);
+            let p = SCurve::new(d, v, a);
             assert_eq!(p.at(p.t_total).0, d);
             let mut last = 0.0;
             let n = 1000;

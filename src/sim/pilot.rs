@@ -119,9 +119,9 @@ impl Pilot {
 
         // Fly the wanted ground velocity by eye: lean into the error.
         let vel = Vector2::new(v.vel.x, v.vel.y);
-        let mut acc = 0.9 * (vel_wanted - vel);
-        if acc.norm() > 4.5 {
-            acc *= 4.5 / acc.norm();
+        let mut acc = 0.5 * (vel_wanted - vel);
+        if acc.norm() > 3.5 {
+            acc *= 3.5 / acc.norm();
         }
         let (sy, cy) = v.yaw.sin_cos();
         let fwd = acc.x * cy + acc.y * sy;
@@ -197,11 +197,11 @@ impl Pilot {
             };
             Intent::Translate {
                 course,
-                speed: r.random_range(2.0..7.0),
+                speed: r.random_range(1.5..5.0),
                 turn_nose: r.random_bool(0.5),
             }
         } else if pick < 0.7 {
-            let rate = r.random_range(20f64..90.0).to_radians();
+            let rate = r.random_range(15f64..60.0).to_radians();
             Intent::Rotate {
                 rate: if r.random_bool(0.5) { rate } else { -rate },
             }
@@ -252,8 +252,8 @@ impl Pilot {
     }
 
     fn update_wander(&mut self, dt: f64) {
-        // Gauss–Markov: σ 0.07 stick (≈2°) on roll/pitch, 0.04 on yaw.
-        let sigma = [0.07, 0.07, 0.04];
+        // Gauss–Markov: σ 0.04 stick (≈1.2°) on roll/pitch, 0.03 on yaw.
+        let sigma = [0.04, 0.04, 0.03];
         let tau = [0.7, 0.7, 1.0];
         for k in 0..3 {
             let a = (-dt / tau[k]).exp();
@@ -278,7 +278,7 @@ impl Pilot {
                 start_s: t,
                 length_s: self.rng.random_range(0.15..0.6),
             });
-            self.next_pulse_s = t + self.rng.random_range(5.0..25.0);
+            self.next_pulse_s = t + self.rng.random_range(8.0..30.0);
         }
         let p = self.pulse?;
         if t > p.start_s + p.length_s {
