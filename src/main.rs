@@ -17,10 +17,14 @@ struct Cli {
 enum Command {
     // Each subcommand's arguments and body live in its own module; add one
     // line here per subcommand.
+    /// Fly a simulated quadrotor and report (or record) its telemetry.
+    Sim(uavdiag::sim::cli::SimArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     uavdiag::logging::init();
     let cli = Cli::parse();
-    match cli.command {}
+    match cli.command {
+        Command::Sim(args) => uavdiag::sim::cli::run_cli(args),
+    }
 }

@@ -77,6 +77,9 @@ pub struct Airframe {
     pub vibration_accel: f64,
     /// Per motor and axis phase of the vibration (rad), fixed per airframe.
     pub vibration_phase: [[f64; 3]; 4],
+    /// Per-motor factor on k_thrust and k_torque: no two motor-propeller
+    /// pairs are the same (so hover PWMs differ, as in real logs).
+    pub motor_scale: [f64; 4],
 }
 
 impl Airframe {
@@ -120,6 +123,7 @@ impl Airframe {
             vibration_gyro: rng.random_range(0.005..0.03),
             vibration_accel: rng.random_range(0.2..1.2),
             vibration_phase,
+            motor_scale: std::array::from_fn(|_| rng.random_range(0.97..1.03)),
         })
     }
 
@@ -147,6 +151,7 @@ impl Airframe {
             vibration_gyro: p.vibration_gyro,
             vibration_accel: p.vibration_accel,
             vibration_phase: p.vibration_phase,
+            motor_scale: p.motor_scale,
         }
     }
 
@@ -175,6 +180,13 @@ impl Airframe {
                 )));
             }
         }
+        for (i, m) in self.motor_scale.iter().enumerate() {
+            if !(m.is_finite() && (0.8..=1.2).contains(m)) {
+                return Err(SimError::Airframe(format!(
+                    "motor_scale[{i}] = {m} is outside [0.8, 1.2]"
+                )));
+            }
+        }
         for (name, v) in [
             ("k_torque", self.k_torque),
             ("drag_linear", self.drag_linear),
@@ -187,7 +199,7 @@ impl Airframe {
         Ok(())
     }
 
-    /// Maximum thrust of one motor (N).
+    /// Maximum thrust of a nominal motor (N).
     pub fn max_thrust(&self) -> f64 {
         self.k_thrust * self.omega_max * self.omega_max
     }
@@ -249,6 +261,7 @@ pub struct AirframeParts {
     pub vibration_gyro: f64,
     pub vibration_accel: f64,
     pub vibration_phase: [[f64; 3]; 4],
+    pub motor_scale: [f64; 4],
 }
 
 /// Inertia of a quad: a fraction `arm_fraction` of the mass in motors, props

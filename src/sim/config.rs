@@ -20,6 +20,9 @@ pub enum Profile {
     Mission,
     /// Alternating manual and mission segments of 30–90 s.
     Mixed,
+    /// LOITER at the take-off point: station keeping only (calibration and
+    /// physics checks).
+    Hover,
 }
 
 impl std::str::FromStr for Profile {
@@ -29,8 +32,9 @@ impl std::str::FromStr for Profile {
             "manual" => Ok(Profile::Manual),
             "mission" => Ok(Profile::Mission),
             "mixed" => Ok(Profile::Mixed),
+            "hover" => Ok(Profile::Hover),
             other => Err(SimError::Config(format!(
-                "unknown profile '{other}' (expected manual, mission or mixed)"
+                "unknown profile '{other}' (expected manual, mission, mixed or hover)"
             ))),
         }
     }

@@ -86,7 +86,8 @@ impl RigidBody {
         for (i, t) in thrust.iter().enumerate() {
             let r = af.motor_position(i);
             torque += r.cross(&Vector3::new(0.0, 0.0, -t));
-            torque.z += MOTOR_SPIN[i] * af.k_torque * motors.omega[i] * motors.omega[i];
+            let k_m = af.k_torque * af.motor_scale[i];
+            torque.z += MOTOR_SPIN[i] * k_m * motors.omega[i] * motors.omega[i];
         }
         let rel = vel - air_vel;
         let drag = -af.drag_linear * rel - af.drag_quadratic * rel.norm() * rel;

@@ -37,6 +37,7 @@ impl VehicleView {
 pub enum FlightMode {
     Stabilize,
     Auto,
+    Loiter,
     Land,
 }
 
@@ -45,6 +46,7 @@ impl FlightMode {
         match self {
             FlightMode::Stabilize => 0,
             FlightMode::Auto => 3,
+            FlightMode::Loiter => 5,
             FlightMode::Land => 9,
         }
     }
@@ -94,6 +96,8 @@ pub struct FlightPlan {
     rng: StdRng,
     /// Horizontal hold and descending height target of LAND.
     land_target: Option<PosTarget>,
+    /// Started in the air: the segment begins at the first update.
+    enter_pending: bool,
 }
 
 /// Climb rate of the AUTO take-off (m/s).
@@ -137,6 +141,7 @@ impl FlightPlan {
             mission,
             rng,
             land_target: None,
+            enter_pending: airborne,
         };
         plan.segment = plan.first_segment();
         plan
@@ -149,7 +154,7 @@ impl FlightPlan {
     fn first_segment(&mut self) -> Segment {
         let manual = match self.profile {
             Profile::Manual => true,
-            Profile::Mission => false,
+            Profile::Mission | Profile::Hover => false,
             Profile::Mixed => self.rng.random_bool(0.5),
         };
         self.segment_of(manual, 0.0)
@@ -182,6 +187,10 @@ impl FlightPlan {
     }
 
     pub fn update(&mut self, v: &VehicleView, dt: f64) -> PlanOutput {
+        if self.enter_pending {
+            self.enter_pending = false;
+            self.enter_segment(v);
+        }
         if self.landing
             && matches!(self.phase, Phase::Body | Phase::Takeoff)
             && v.t_s + self.landing_budget(v.altitude()) >= self.duration_s
@@ -279,6 +288,10 @@ impl FlightPlan {
             self.pilot.take_over(v);
         } else {
             self.mission.start(v);
+            if self.profile == Profile::Hover {
+                // Hold the point after the settling hover.
+                self.mission.wind_down();
+            }
         }
     }
 
@@ -324,6 +337,7 @@ impl FlightPlan {
         let mode = match self.phase {
             Phase::Landing | Phase::Settled { .. } if !self.manual() => FlightMode::Land,
             _ if self.manual() => FlightMode::Stabilize,
+            Phase::Body if self.profile == Profile::Hover => FlightMode::Loiter,
             _ => FlightMode::Auto,
         };
         PlanOutput {

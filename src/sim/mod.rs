@@ -18,6 +18,7 @@
 
 pub mod airframe;
 pub mod attitude_control;
+pub mod cli;
 pub mod config;
 pub mod controller;
 pub mod dynamics;

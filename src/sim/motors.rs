@@ -34,8 +34,8 @@ impl Motors {
     /// the first-order lag is integrated exactly.
     pub fn update(&mut self, af: &Airframe, pwm: &[u16; 4], dt: f64) {
         let k = 1.0 - (-dt / af.motor_tau_s).exp();
-        for i in 0..4 {
-            let target = steady_omega(af, pwm[i]);
+        for (i, &p) in pwm.iter().enumerate() {
+            let target = steady_omega(af, p);
             let old = self.omega[i];
             self.omega[i] += (target - old) * k;
             let mean = 0.5 * (old + self.omega[i]);
@@ -44,7 +44,7 @@ impl Motors {
     }
 
     pub fn thrust(&self, af: &Airframe, i: usize) -> f64 {
-        af.k_thrust * self.omega[i] * self.omega[i]
+        af.k_thrust * af.motor_scale[i] * self.omega[i] * self.omega[i]
     }
 
     pub fn thrusts(&self, af: &Airframe) -> [f64; 4] {
@@ -93,7 +93,8 @@ mod tests {
         for _ in 0..2000 {
             m.update(&af, &pwm, dt);
         }
-        let total: f64 = m.thrusts(&af).iter().sum();
+        // Nominal motors (the per-motor factor aside).
+        let total: f64 = (0..4).map(|i| m.thrust(&af, i) / af.motor_scale[i]).sum();
         let weight = af.mass_kg * crate::sim::airframe::GRAVITY;
         // PWM is quantised to 1 µs: within 0.5 %.
         assert!((total / weight - 1.0).abs() < 0.005, "{total} vs {weight}");

@@ -74,17 +74,20 @@ impl Imu {
     /// Sample at `dt_since_step` after the body's state (the rotor angles
     /// advance within the step, so vibration is continuous in time).
     /// `bias_corrected`: the EKF's view (what the rate loop uses).
+    /// The noise comes from `rng`: the controller's and the telemetry's
+    /// samples draw from separate streams, so message rates do not change
+    /// the flight.
     pub fn sample(
-        &mut self,
+        &self,
         af: &Airframe,
         body: &RigidBody,
         motors: &Motors,
         dt_since_step: f64,
         bias_corrected: bool,
+        rng: &mut StdRng,
     ) -> ImuSample {
         let (vg, va) = vibration(af, motors, dt_since_step);
-        let mut noise =
-            |s: f64| Vector3::from_fn(|_, _| s * self.rng.sample::<f64, _>(StandardNormal));
+        let mut noise = |s: f64| Vector3::from_fn(|_, _| s * rng.sample::<f64, _>(StandardNormal));
         let gn = noise(self.gyro_noise);
         let an = noise(self.accel_noise);
         let mn = noise(0.002);

@@ -80,7 +80,7 @@ mod tests {
     fn sqrt_controller_is_linear_then_square_root() {
         assert!((sqrt_controller(0.01, 4.0, 10.0, 0.0) - 0.04).abs() < 1e-12);
         let far = sqrt_controller(10.0, 4.0, 10.0, 0.0);
-        let expect = (2.0 * 10.0 * (10.0 - 10.0 / 32.0)).sqrt();
+        let expect = (2.0f64 * 10.0 * (10.0 - 10.0 / 32.0)).sqrt();
         assert!((far - expect).abs() < 1e-12);
         assert_eq!(sqrt_controller(-10.0, 4.0, 10.0, 0.0), -far);
         // Continuous at the switch.

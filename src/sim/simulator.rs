@@ -34,6 +34,8 @@ pub struct SimFlight {
     /// Vehicle clock at the start and end (s since boot).
     pub start_s: f64,
     pub end_s: f64,
+    /// Unix time (µs) of vehicle-clock zero, as SYSTEM_TIME tells.
+    pub unix_at_boot_us: u64,
     pub source: String,
 }
 
@@ -44,8 +46,8 @@ pub fn fly(cfg: SimConfig) -> Result<SimFlight, SimError> {
     let steps = (sim.cfg.duration_s * sim.cfg.physics_hz).round() as u64;
     let mut messages = Vec::with_capacity((sim.cfg.duration_s * 110.0) as usize);
     let mut truth = Vec::new();
-    if every > 0 {
-        truth.reserve((steps as usize) / every + 1);
+    if let Some(n) = (steps as usize).checked_div(every) {
+        truth.reserve(n + 1);
     }
     for k in 0..steps {
         let sample = sim.step(&mut |t, m| messages.push((t, m)))?;
@@ -59,6 +61,7 @@ pub fn fly(cfg: SimConfig) -> Result<SimFlight, SimError> {
         start_s: sim.start_s(),
         end_s: sim.time_s(),
         source: sim.source(),
+        unix_at_boot_us: sim.unix_at_boot_us,
         messages,
         truth,
     })
@@ -82,6 +85,9 @@ pub struct Simulator {
     wind: Wind,
     air_vel: Vector3<f64>,
     imu: Imu,
+    /// Noise of the controller's gyro and of the telemetry's IMU samples.
+    feedback_rng: StdRng,
+    telemetry_rng: StdRng,
     estimator: AttitudeEstimator,
     controller: Controller,
     plan: FlightPlan,
@@ -145,6 +151,8 @@ impl Simulator {
         Ok(Simulator {
             wind: Wind::new(cfg.wind.clone(), sub_rng(seed, 2)),
             imu: Imu::new(sub_rng(seed, 3)),
+            feedback_rng: sub_rng(seed, 8),
+            telemetry_rng: sub_rng(seed, 9),
             estimator: AttitudeEstimator::new(sub_rng(seed, 4)),
             scheduler: Scheduler::new(&cfg.rates, boot_offset_s, sub_rng(seed, 6)),
             controller: Controller::new(&airframe),
@@ -159,11 +167,8 @@ impl Simulator {
             unix_at_boot_us,
             pwm,
             armed: airborne,
-            mode: if airborne && cfg.profile != super::Profile::Manual {
-                FlightMode::Auto
-            } else {
-                FlightMode::Stabilize
-            },
+            // Until the first step decides.
+            mode: FlightMode::Stabilize,
             due: Vec::new(),
             cfg,
         })
@@ -225,12 +230,11 @@ impl Simulator {
         Ok(())
     }
 
-    /// One physics step: send what is due within it (sampled now), fly the
-    /// controller, integrate. Returns the truth of the step.
+    /// One physics step: decide the mode, send what is due within the step
+    /// (sampled at each send time), run the controller, integrate. Returns
+    /// the truth of the step.
     pub fn step(&mut self, sink: &mut dyn FnMut(f64, MavMessage)) -> Result<TruthSample, SimError> {
         let tv = self.time_s();
-        self.send_due(tv, sink);
-
         let view = VehicleView {
             t_s: self.flight_time_s(),
             pos: self.body.pos,
@@ -241,11 +245,21 @@ impl Simulator {
         let plan = self.plan.update(&view, self.dt);
         self.armed = plan.armed;
         self.mode = plan.mode;
+        // What is due within this step goes out now, from the state at its
+        // start (the PWM being output is still the last tick's).
+        self.send_due(tv, sink);
         let feedback = Feedback {
             att: self.estimator.attitude(&self.body),
             gyro: self
                 .imu
-                .sample(&self.airframe, &self.body, &self.motors, 0.0, true)
+                .sample(
+                    &self.airframe,
+                    &self.body,
+                    &self.motors,
+                    0.0,
+                    true,
+                    &mut self.feedback_rng,
+                )
                 .gyro,
             pos: self.body.pos,
             vel: self.body.vel,
@@ -294,7 +308,14 @@ impl Simulator {
         let (r, p, y) = est.euler_angles();
         let rates = self
             .imu
-            .sample(&self.airframe, &self.body, &self.motors, 0.0, true)
+            .sample(
+                &self.airframe,
+                &self.body,
+                &self.motors,
+                0.0,
+                true,
+                &mut self.telemetry_rng,
+            )
             .gyro;
         let tm = Telemetry {
             euler: Vector3::new(r, p, y),
@@ -311,8 +332,14 @@ impl Simulator {
             // start of the flight goes out at its start.
             let ts = ts.max(tv);
             let imu = stream.samples_imu().then(|| {
-                self.imu
-                    .sample(&self.airframe, &self.body, &self.motors, ts - tv, false)
+                self.imu.sample(
+                    &self.airframe,
+                    &self.body,
+                    &self.motors,
+                    ts - tv,
+                    false,
+                    &mut self.telemetry_rng,
+                )
             });
             sink(ts, message(stream, ts, &tm, imu.as_ref()));
         }
