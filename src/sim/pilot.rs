@@ -206,8 +206,8 @@ impl Pilot {
                 rate: if r.random_bool(0.5) { rate } else { -rate },
             }
         } else if pick < 0.85 {
-            let speed = r.random_range(2.0..5.0);
-            let radius = r.random_range(5.0..15.0);
+            let speed = r.random_range(2.0..4.0);
+            let radius = r.random_range(8.0..20.0);
             let sign = if r.random_bool(0.5) { 1.0 } else { -1.0 };
             Intent::Circle {
                 course: v.yaw,
