@@ -219,7 +219,10 @@ fn manual_flight_roll_rate_spread_is_in_the_papers_range() {
             .map(|(_, r)| (r.xgyro as f64 * 1e-3).to_degrees())
             .collect();
         let s = std(&p);
-        println!("seed {seed}: manual roll-rate std {s:.2} °/s over {} RAW_IMU samples", p.len());
+        println!(
+            "seed {seed}: manual roll-rate std {s:.2} °/s over {} RAW_IMU samples",
+            p.len()
+        );
         assert!(
             (3.0..15.0).contains(&s),
             "seed {seed}: roll-rate std {s:.2} °/s"
