@@ -25,6 +25,8 @@ enum Command {
     Status(uavdiag::diagnosis::client::StatusArgs),
     /// Show what a log contains and what the import makes of it.
     Inspect(uavdiag::telemetry::inspect::InspectArgs),
+    /// Fly a simulated quadrotor and report (or record) its telemetry.
+    Sim(uavdiag::sim::cli::SimArgs),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +36,7 @@ fn main() -> ExitCode {
         Command::Plot(args) => uavdiag::plot::run_cli(args),
         Command::Status(args) => uavdiag::diagnosis::client::run_cli(args),
         Command::Inspect(args) => uavdiag::telemetry::inspect::run_cli(args),
+        Command::Sim(args) => uavdiag::sim::cli::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
