@@ -17,10 +17,14 @@ struct Cli {
 enum Command {
     // Each subcommand's arguments and body live in its own module; add one
     // line here per subcommand.
+    /// Print the association graph (--model: the network's shapes and costs).
+    Graph(uavdiag::graph::GraphArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     uavdiag::logging::init();
     let cli = Cli::parse();
-    match cli.command {}
+    match cli.command {
+        Command::Graph(args) => uavdiag::graph::run_cli(args),
+    }
 }

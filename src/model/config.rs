@@ -1,0 +1,205 @@
+//! The network's hyper-parameters (the paper's Tables 3 and 4 by default).
+
+use serde::{Deserialize, Serialize};
+
+use crate::classes::N_CLASSES;
+use crate::variables::N_VARS;
+
+/// How the temporal operations treat the window's edges.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum TemporalPadding {
+    /// The paper: zero padding keeps T = window through every layer.
+    #[default]
+    Same,
+    /// Only samples inside the window: the difference layer yields T − D
+    /// columns, each gated convolution T − (K − 1), residuals keep their last
+    /// columns. What an exact streaming (one column per tick) runner computes.
+    Valid,
+}
+
+/// Hyper-parameters of the STDGCN. Serialised into every weights file.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Samples per window (T).
+    pub window: usize,
+    /// Graph nodes (N).
+    pub n_vars: usize,
+    /// Output classes of the paper's head.
+    pub n_classes: usize,
+    /// Highest backward-difference order D (channels D + 1).
+    pub diff_order: usize,
+    /// Output channels of each STGCM, in order.
+    pub channels: Vec<usize>,
+    /// Channels of the head's gated convolution.
+    pub head_channels: usize,
+    /// Temporal kernel size K.
+    pub kernel: usize,
+    /// Width of the hidden fully connected layer.
+    pub fc: usize,
+    /// false: STDGCN-non-A (self-loops only, Â = I).
+    pub use_graph: bool,
+    /// false: no difference layer, the input is one channel.
+    pub use_difference: bool,
+    pub temporal_padding: TemporalPadding,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig {
+            window: 100,
+            n_vars: N_VARS,
+            n_classes: N_CLASSES,
+            diff_order: 4,
+            channels: vec![32, 64],
+            head_channels: 16,
+            kernel: 9,
+            fc: 256,
+            use_graph: true,
+            use_difference: true,
+            temporal_padding: TemporalPadding::Same,
+        }
+    }
+}
+
+impl ModelConfig {
+    /// Channels entering the first STGCM.
+    pub fn input_channels(&self) -> usize {
+        if self.use_difference {
+            self.diff_order + 1
+        } else {
+            1
+        }
+    }
+
+    /// Time columns after the difference layer.
+    pub fn time_after_difference(&self) -> usize {
+        match (self.temporal_padding, self.use_difference) {
+            (TemporalPadding::Valid, true) => self.window.saturating_sub(self.diff_order),
+            _ => self.window,
+        }
+    }
+
+    /// Time columns lost by one gated convolution.
+    pub fn conv_shrink(&self) -> usize {
+        match self.temporal_padding {
+            TemporalPadding::Same => 0,
+            TemporalPadding::Valid => self.kernel.saturating_sub(1),
+        }
+    }
+
+    /// Time columns the head pools over.
+    pub fn time_at_head(&self) -> usize {
+        let convs = 2 * self.channels.len() + 1;
+        self.time_after_difference()
+            .saturating_sub(convs * self.conv_shrink())
+    }
+
+    /// The shortest window that leaves at least one column at the head.
+    pub fn min_window(&self) -> usize {
+        let diff = match (self.temporal_padding, self.use_difference) {
+            (TemporalPadding::Valid, true) => self.diff_order,
+            _ => 0,
+        };
+        diff + (2 * self.channels.len() + 1) * self.conv_shrink() + 1
+    }
+
+    /// Checks the configuration can be built; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("window", self.window),
+            ("n_vars", self.n_vars),
+            ("n_classes", self.n_classes),
+            ("head_channels", self.head_channels),
+            ("kernel", self.kernel),
+            ("fc", self.fc),
+        ];
+        for (name, v) in positive {
+            if v == 0 {
+                return Err(format!("{name} must be positive"));
+            }
+        }
+        if self.channels.is_empty() || self.channels.contains(&0) {
+            return Err(format!(
+                "channels must be a non-empty list of positive widths, got {:?}",
+                self.channels
+            ));
+        }
+        if self.use_difference && self.diff_order == 0 {
+            return Err("diff_order must be at least 1 with use_difference".into());
+        }
+        if self.temporal_padding == TemporalPadding::Same && self.kernel % 2 == 0 {
+            return Err(format!(
+                "kernel must be odd for same padding, got {}",
+                self.kernel
+            ));
+        }
+        if self.time_at_head() == 0 {
+            return Err(format!(
+                "window {} is too short for valid padding: at least {} samples are needed",
+                self.window,
+                self.min_window()
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_the_paper() {
+        let c = ModelConfig::default();
+        assert_eq!(c.validate(), Ok(()));
+        assert_eq!(c.input_channels(), 5);
+        assert_eq!(c.time_at_head(), 100);
+    }
+
+    #[test]
+    fn valid_padding_shrinks_every_temporal_op() {
+        let c = ModelConfig {
+            temporal_padding: TemporalPadding::Valid,
+            ..Default::default()
+        };
+        assert_eq!(c.time_after_difference(), 96);
+        assert_eq!(c.time_at_head(), 96 - 5 * 8);
+        let short = ModelConfig {
+            window: 44,
+            ..c.clone()
+        };
+        let err = short.validate().unwrap_err();
+        assert!(err.contains("window 44"), "{err}");
+        assert!(ModelConfig { window: 45, ..c }.validate().is_ok());
+    }
+
+    #[test]
+    fn serde_round_trip_and_unknown_fields_refused() {
+        let c = ModelConfig {
+            temporal_padding: TemporalPadding::Valid,
+            use_graph: false,
+            ..Default::default()
+        };
+        let json = serde_json::to_string(&c).unwrap();
+        assert!(json.contains("\"temporal_padding\":\"valid\""), "{json}");
+        assert_eq!(serde_json::from_str::<ModelConfig>(&json).unwrap(), c);
+        let extra = json.replace("{", "{\"dropout\":0.5,");
+        assert!(serde_json::from_str::<ModelConfig>(&extra).is_err());
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let c = ModelConfig {
+            kernel: 8,
+            ..Default::default()
+        };
+        assert!(c.validate().unwrap_err().contains("kernel"));
+        let c = ModelConfig {
+            channels: vec![],
+            ..Default::default()
+        };
+        assert!(c.validate().unwrap_err().contains("channels"));
+    }
+}

@@ -1,0 +1,147 @@
+//! The STDGCN (paper section 3.2, Figure 6, Table 3): difference layer →
+//! STGCM × len(channels) → head, in layout [batch, channels, time, nodes].
+
+use candle_core::{bail, DType, Device, Result, Tensor};
+use candle_nn::{Module, VarBuilder};
+
+use super::config::ModelConfig;
+use super::difference::Difference;
+use super::head::Head;
+use super::stgcm::Stgcm;
+use super::Tap;
+use crate::graph::AssociationGraph;
+
+/// Â of the graph a configuration uses, as a `[16, 16]` f32 tensor.
+pub fn a_hat(use_graph: bool, device: &Device) -> Result<Tensor> {
+    let m = AssociationGraph::for_model(use_graph).normalized();
+    let n = m.nrows();
+    let values: Vec<f32> = (0..n)
+        .flat_map(|i| (0..n).map(move |j| (i, j)))
+        .map(|(i, j)| m[(i, j)] as f32)
+        .collect();
+    Tensor::from_vec(values, (n, n), device)
+}
+
+/// The network. Tensor names (under the `VarBuilder` it was built from):
+/// `stgcm{1,2,..}.{temporal1,graph,temporal2,bn,residual}.*` and
+/// `head.{temporal,fc1,fc2,node}.*`.
+#[derive(Debug, Clone)]
+pub struct Stdgcn {
+    config: ModelConfig,
+    a_hat: Tensor,
+    pub(crate) difference: Option<Difference>,
+    pub(crate) blocks: Vec<Stgcm>,
+    pub(crate) head: Head,
+}
+
+impl Stdgcn {
+    /// Builds the network (parameters from `vb`: a `VarMap` to train, a
+    /// weights file to run). `a_hat` is `[n_vars, n_vars]`, usually
+    /// [`a_hat`]`(config.use_graph, ..)`.
+    pub fn new(config: &ModelConfig, a_hat: &Tensor, vb: VarBuilder) -> Result<Self> {
+        if let Err(e) = config.validate() {
+            bail!("invalid model config: {e}");
+        }
+        if a_hat.dims() != [config.n_vars, config.n_vars] {
+            bail!(
+                "Â must be [{n}, {n}], got {:?}",
+                a_hat.dims(),
+                n = config.n_vars
+            );
+        }
+        let a_hat = a_hat.to_dtype(DType::F32)?;
+        let padding = config.temporal_padding;
+        let difference = config
+            .use_difference
+            .then(|| Difference::new(config.diff_order, padding));
+        let mut blocks = Vec::with_capacity(config.channels.len());
+        let mut c_in = config.input_channels();
+        for (i, &c_out) in config.channels.iter().enumerate() {
+            blocks.push(Stgcm::new(
+                c_in,
+                c_out,
+                config.kernel,
+                padding,
+                &a_hat,
+                vb.pp(format!("stgcm{}", i + 1)),
+            )?);
+            c_in = c_out;
+        }
+        let head = Head::new(
+            c_in,
+            config.head_channels,
+            config.n_vars,
+            config.kernel,
+            config.fc,
+            config.n_classes,
+            padding,
+            vb.pp("head"),
+        )?;
+        Ok(Stdgcn {
+            config: config.clone(),
+            a_hat,
+            difference,
+            blocks,
+            head,
+        })
+    }
+
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// The normalised adjacency the graph convolutions use.
+    pub fn a_hat(&self) -> &Tensor {
+        &self.a_hat
+    }
+
+    /// The difference layer, if the configuration has one.
+    pub fn difference(&self) -> Option<&Difference> {
+        self.difference.as_ref()
+    }
+
+    /// The STGCMs in order.
+    pub fn blocks(&self) -> &[Stgcm] {
+        &self.blocks
+    }
+
+    pub fn head(&self) -> &Head {
+        &self.head
+    }
+
+    /// `x`: `[B, window, n_vars]`, already normalised (see
+    /// [`super::Diagnoser::preprocess`]). Returns (class logits `[B, n_classes]`,
+    /// node logits `[B, n_vars]`). `train`: batch norm uses batch statistics
+    /// and updates its running statistics; otherwise the running statistics.
+    pub fn forward_t(&self, x: &Tensor, train: bool) -> Result<(Tensor, Tensor)> {
+        self.forward_tapped(x, train, &mut |_, _| {})
+    }
+
+    /// [`Self::forward_t`], calling `tap(stage, output)` after every stage.
+    pub(crate) fn forward_tapped(
+        &self,
+        x: &Tensor,
+        train: bool,
+        tap: Tap,
+    ) -> Result<(Tensor, Tensor)> {
+        let c = &self.config;
+        if x.rank() != 3 || x.dims()[1] != c.window || x.dims()[2] != c.n_vars {
+            bail!(
+                "model input must be [batch, {} time steps, {} variables], got {:?}",
+                c.window,
+                c.n_vars,
+                x.dims()
+            );
+        }
+        tap("input", x);
+        let mut h = x.to_dtype(DType::F32)?.unsqueeze(1)?;
+        if let Some(d) = &self.difference {
+            h = d.forward(&h)?;
+            tap("difference", &h);
+        }
+        for (i, block) in self.blocks.iter().enumerate() {
+            h = block.forward_tapped(&h, train, &format!("stgcm{}", i + 1), tap)?;
+        }
+        self.head.forward_tapped(&h, tap)
+    }
+}
