@@ -3,8 +3,9 @@
 //! kernel for every node.
 //!
 //! Computed as one matrix product: the K shifted copies of the input are
-//! stacked into an im2col matrix [K·C_in, T'·N] (one `Tensor::cat`), and both
-//! halves of the GLU share one weight [2·C_out, K·C_in]. This is several times
+//! stacked into an im2col matrix [C_in·K, T'·N] (one `Tensor::cat`, row
+//! c·K + k, so the weight [2·C_out, C_in, K] is used as it is stored, as
+//! [2·C_out, C_in·K]), and both halves of the GLU share it. This is several times
 //! faster on CPU than `candle_nn::Conv2d` with a (K, 1) kernel (see
 //! PERFORMANCE-NOTES).
 
@@ -60,6 +61,16 @@ impl GatedConv {
         })
     }
 
+    /// `[2·C_out, C_in, K]`: K1 rows then K2 rows.
+    pub fn weight(&self) -> &Tensor {
+        &self.weight
+    }
+
+    /// `[2·C_out]`: b1 then b2.
+    pub fn bias(&self) -> &Tensor {
+        &self.bias
+    }
+
     pub fn in_channels(&self) -> usize {
         self.c_in
     }
@@ -80,15 +91,15 @@ impl GatedConv {
         }
     }
 
-    /// The weight as the im2col product uses it: `[2·C_out, K·C_in]`, column
-    /// `k·C_in + c` multiplies input channel `c` at time offset `k`.
+    /// The weight as the im2col product uses it: `[2·C_out, C_in·K]`, column
+    /// `c·K + k` multiplies input channel `c` at time offset `k` (a view).
     pub fn im2col_weight(&self) -> Result<Tensor> {
         self.weight
-            .permute((0, 2, 1))?
-            .reshape((2 * self.c_out, self.kernel * self.c_in))
+            .reshape((2 * self.c_out, self.c_in * self.kernel))
     }
 
-    /// The im2col matrix `[B, K·C_in, T'·N]` of `x` `[B, C_in, T, N]`.
+    /// The im2col matrix `[B, C_in·K, T'·N]` of `x` `[B, C_in, T, N]`: row
+    /// `c·K + k`, column `t·N + n` holds `x[c, t + k − pad, n]`.
     pub fn im2col(&self, x: &Tensor) -> Result<Tensor> {
         let (b, c, t, n) = x.dims4()?;
         if c != self.c_in {
@@ -117,7 +128,11 @@ impl GatedConv {
         let shifted = (0..self.kernel)
             .map(|k| xp.narrow(2, k, t_out))
             .collect::<Result<Vec<_>>>()?;
-        Tensor::cat(&shifted, 1)?.reshape((b, self.kernel * c, t_out * n))
+        // Concatenating along time gives [B, C_in, K·T', N] (contiguous, one
+        // block copy per slice), which is [B, C_in·K, T'·N] as it lies in
+        // memory. (Stacking on a new axis would come out strided here, and
+        // the reshape would then copy it element by element.)
+        Tensor::cat(&shifted, 2)?.reshape((b, c * self.kernel, t_out * n))
     }
 
     /// The GLU of the pre-activations `[B, 2·C_out, L]` → `[B, C_out, L]`.

@@ -138,30 +138,50 @@ fn on(b: bool) -> &'static str {
 }
 
 /// Times `n` batch-1 forwards in eval mode (random weights and input) after
-/// a warm-up, on the calling thread. A measurement to read, not a test.
+/// a warm-up, on the calling thread, and the median time of every stage.
+/// A measurement to read, not a test.
 pub fn time_forward(cfg: &ModelConfig, n: usize) -> Result<String> {
     let (_vm, model) = random_model(cfg)?;
     let x = Tensor::randn(0f32, 1., (1, cfg.window, cfg.n_vars), &Device::Cpu)?;
     for _ in 0..5 {
         model.forward_t(&x, false)?;
     }
-    let mut ms = Vec::with_capacity(n);
-    for _ in 0..n.max(1) {
+    let n = n.max(1);
+    let mut total = Vec::with_capacity(n);
+    let mut stages: Vec<(String, Vec<f64>)> = Vec::new();
+    for _ in 0..n {
         let t0 = Instant::now();
-        let (class, _node) = model.forward_t(&x, false)?;
-        class.to_vec2::<f32>()?;
-        ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        let mut last = t0;
+        let mut i = 0;
+        model.forward_tapped(&x, false, &mut |name, _| {
+            let now = Instant::now();
+            if stages.len() <= i {
+                stages.push((name.to_string(), Vec::with_capacity(n)));
+            }
+            stages[i].1.push((now - last).as_secs_f64() * 1e3);
+            last = now;
+            i += 1;
+        })?;
+        total.push(t0.elapsed().as_secs_f64() * 1e3);
     }
-    ms.sort_by(f64::total_cmp);
-    let mean = ms.iter().sum::<f64>() / ms.len() as f64;
-    Ok(format!(
-        "\nForward, batch 1, {} runs: min {:.2} ms, median {:.2} ms, mean {:.2} ms (RAYON_NUM_THREADS={})\n",
-        ms.len(),
-        ms[0],
-        ms[ms.len() / 2],
-        mean,
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let mut out = String::new();
+    let _ = writeln!(out, "\nMedian time per stage, batch 1 ({n} runs):");
+    for (name, v) in &mut stages {
+        let _ = writeln!(out, "  {name:<18} {:>7.3} ms", median(v));
+    }
+    let mean = total.iter().sum::<f64>() / n as f64;
+    let med = median(&mut total);
+    let _ = writeln!(
+        out,
+        "Forward, batch 1: min {:.2} ms, median {med:.2} ms, mean {mean:.2} ms (RAYON_NUM_THREADS={})",
+        total[0],
         std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "unset".into())
-    ))
+    );
+    Ok(out)
 }
 
 #[cfg(test)]

@@ -125,6 +125,32 @@ impl Stgcm {
         }
     }
 
+    /// Training: candle's batch norm (batch statistics, running-stat
+    /// update, differentiable). Eval: the same affine map with the running
+    /// statistics, as one per-channel scale and shift (two passes, not four).
+    pub(crate) fn batch_norm(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        if train {
+            return self.bn.forward_train(x);
+        }
+        let (scale, shift) = self.bn_scale_shift()?;
+        let c = scale.dim(0)?;
+        x.broadcast_mul(&scale.reshape((1, c, 1, 1))?)?
+            .broadcast_add(&shift.reshape((1, c, 1, 1))?)
+    }
+
+    /// Eval batch norm as y = x·scale + shift per channel:
+    /// scale = γ/√(running_var + ε), shift = β − running_mean·scale.
+    pub fn bn_scale_shift(&self) -> Result<(Tensor, Tensor)> {
+        let (gamma, beta) = self.bn.weight_and_bias().ok_or_else(|| {
+            candle_core::Error::Msg("batch norm without affine parameters".into())
+        })?;
+        let var = self.bn.running_var().detach();
+        let mean = self.bn.running_mean().detach();
+        let scale = (gamma / (var + self.bn.eps())?.sqrt()?)?;
+        let shift = (beta - (mean * &scale)?)?;
+        Ok((scale, shift))
+    }
+
     pub(crate) fn forward_tapped(
         &self,
         x: &Tensor,
@@ -147,7 +173,7 @@ impl Stgcm {
         let h = self.temporal2.forward(&h)?;
         tap(&format!("{name}.temporal2"), &h);
         let r = self.residual(x, h.dim(2)?)?;
-        let y = self.bn.forward_t(&(h + r)?, train)?;
+        let y = self.batch_norm(&(h + r)?, train)?;
         tap(&format!("{name}.bn"), &y);
         Ok(y)
     }
@@ -217,6 +243,35 @@ mod tests {
         // Fresh running stats (mean 0, var 1, γ 1, β 0): BN is x/√(1+ε).
         let want = ((h + r).unwrap() / (1.0 + BN_EPS).sqrt()).unwrap();
         let d = (y - want)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(d < 1e-5, "{d}");
+    }
+
+    #[test]
+    fn eval_batch_norm_is_candles_with_running_statistics() {
+        let (vm, s) = block(2, 6, TemporalPadding::Same);
+        let dev = Device::Cpu;
+        {
+            let data = vm.data().lock().unwrap();
+            let set = |name: &str, lo: f32, hi: f32| {
+                let v = Tensor::rand(lo, hi, 6, &dev).unwrap();
+                data[name].set(&v).unwrap();
+            };
+            set("bn.running_mean", -1.0, 1.0);
+            set("bn.running_var", 0.2, 3.0);
+            set("bn.weight", 0.5, 1.5);
+            set("bn.bias", -0.5, 0.5);
+        }
+        let x = Tensor::randn(0f32, 2., (2, 6, 7, 4), &dev).unwrap();
+        let ours = s.batch_norm(&x, false).unwrap();
+        let candle = s.bn.forward_t(&x, false).unwrap();
+        let d = (ours - candle)
             .unwrap()
             .abs()
             .unwrap()
