@@ -1,0 +1,116 @@
+//! The inference API: a loaded model in eval mode, its metadata and Â.
+
+use std::path::Path;
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarBuilder;
+
+use super::error::ModelError;
+use super::network::{a_hat, Stdgcn};
+use super::output::Inference;
+use super::weights::{self, ModelMeta};
+use crate::classes::N_CLASSES;
+use crate::variables::{Sample, N_VARS};
+
+/// Runs the STDGCN on raw windows of samples. Eval mode: batch norm uses the
+/// running statistics, so a window's result does not depend on the rest of
+/// its batch.
+#[derive(Debug, Clone)]
+pub struct Diagnoser {
+    model: Stdgcn,
+    meta: ModelMeta,
+    a_hat: Tensor,
+}
+
+impl Diagnoser {
+    /// Loads and checks a weights file (see [`weights::load`]).
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelError> {
+        let (meta, tensors) = weights::load(path)?;
+        let dev = Device::Cpu;
+        let a_hat = a_hat(meta.config.use_graph, &dev)?;
+        let vb = VarBuilder::from_tensors(tensors, DType::F32, &dev);
+        let model = Stdgcn::new(&meta.config, &a_hat, vb)?;
+        Ok(Diagnoser { model, meta, a_hat })
+    }
+
+    /// From a model in memory (tests, training); `meta` must pass
+    /// [`ModelMeta::check`] and describe `model`'s configuration.
+    pub fn from_parts(model: Stdgcn, meta: ModelMeta) -> Result<Self, ModelError> {
+        meta.check()?;
+        if &meta.config != model.config() {
+            return Err(ModelError::Mismatch {
+                field: "config",
+                expected: format!("{:?}", model.config()),
+                found: format!("{:?}", meta.config),
+            });
+        }
+        let a_hat = model.a_hat().clone();
+        Ok(Diagnoser { model, meta, a_hat })
+    }
+
+    pub fn meta(&self) -> &ModelMeta {
+        &self.meta
+    }
+
+    pub fn model(&self) -> &Stdgcn {
+        &self.model
+    }
+
+    /// The normalised adjacency `[16, 16]` the model uses.
+    pub fn a_hat(&self) -> &Tensor {
+        &self.a_hat
+    }
+
+    /// Samples per window the model needs.
+    pub fn window(&self) -> usize {
+        self.meta.window
+    }
+
+    /// Raw windows → model input `[B, window, 16]` (see [`ModelMeta::preprocess`]).
+    pub fn preprocess(&self, windows: &[&[Sample]]) -> Result<Tensor, ModelError> {
+        self.meta.preprocess(windows)
+    }
+
+    /// Diagnoses one window of `window()` samples, oldest first.
+    pub fn infer(&self, window: &[Sample]) -> Result<Inference, ModelError> {
+        let mut v = self.infer_batch(&[window])?;
+        v.pop().ok_or(ModelError::EmptyBatch)
+    }
+
+    /// Diagnoses several windows at once (same numbers as one by one).
+    pub fn infer_batch(&self, windows: &[&[Sample]]) -> Result<Vec<Inference>, ModelError> {
+        let x = self.preprocess(windows)?;
+        let (class, node) = self.model.forward_t(&x, false)?;
+        let class = candle_nn::ops::softmax_last_dim(&class)?.to_vec2::<f32>()?;
+        let node = candle_nn::ops::softmax_last_dim(&node)?.to_vec2::<f32>()?;
+        class
+            .iter()
+            .zip(&node)
+            .map(|(c, n)| {
+                let shape_err = || {
+                    candle_core::Error::Msg(format!(
+                        "model output has {} classes and {} nodes",
+                        c.len(),
+                        n.len()
+                    ))
+                };
+                Ok(Inference {
+                    class_probs: <[f32; N_CLASSES]>::try_from(c.as_slice())
+                        .map_err(|_| shape_err())?,
+                    var_probs: <[f32; N_VARS]>::try_from(n.as_slice()).map_err(|_| shape_err())?,
+                })
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn diagnoser_can_move_to_an_inference_thread() {
+        fn send_sync<T: Send + Sync>() {}
+        send_sync::<Diagnoser>();
+    }
+}
