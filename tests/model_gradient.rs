@@ -123,7 +123,7 @@ fn gradients_match_finite_differences() {
             .to_vec1::<f32>()
             .unwrap();
         let eps = 1e-2f32;
-        let mut at = |delta: f32| {
+        let at = |delta: f32| {
             let mut v = original.clone();
             v[i] += delta;
             var.set(&Tensor::from_vec(v, var.shape(), &dev).unwrap())

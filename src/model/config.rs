@@ -129,7 +129,7 @@ impl ModelConfig {
         if self.use_difference && self.diff_order == 0 {
             return Err("diff_order must be at least 1 with use_difference".into());
         }
-        if self.temporal_padding == TemporalPadding::Same && self.kernel % 2 == 0 {
+        if self.temporal_padding == TemporalPadding::Same && self.kernel.is_multiple_of(2) {
             return Err(format!(
                 "kernel must be odd for same padding, got {}",
                 self.kernel

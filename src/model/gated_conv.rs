@@ -164,6 +164,7 @@ mod tests {
     use candle_nn::{Module, VarMap};
 
     /// Direct evaluation of the definition at one output position.
+    #[allow(clippy::needless_range_loop)]
     fn direct(conv: &GatedConv, x: &Tensor, b: usize, o: usize, t: usize, n: usize) -> f32 {
         let w = conv.weight.to_vec3::<f32>().unwrap();
         let bias = conv.bias.to_vec1::<f32>().unwrap();

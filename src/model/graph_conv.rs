@@ -82,6 +82,7 @@ mod tests {
     use candle_nn::{Module, VarMap};
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn one_hop_then_channel_mixing() {
         let dev = Device::Cpu;
         // A path 0 — 1 — 2 with self-loops, normalised by hand.

@@ -145,3 +145,84 @@ impl Stdgcn {
         self.head.forward_tapped(&h, tap)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::TemporalPadding;
+    use candle_nn::VarMap;
+
+    fn stages(model: &Stdgcn, x: &Tensor) -> Vec<(String, Tensor)> {
+        let mut out = Vec::new();
+        model
+            .forward_tapped(x, false, &mut |name, t| {
+                // Every 4-D stage but the pooling (one column, the mean).
+                if t.rank() == 4 && name != "head.pool" {
+                    out.push((name.to_string(), t.clone()))
+                }
+            })
+            .unwrap();
+        out
+    }
+
+    /// What a streaming runner relies on: with valid padding, every column of
+    /// every stage depends only on the samples up to it, so sliding the
+    /// window by one tick slides every stage by one column.
+    #[test]
+    fn valid_stages_slide_with_the_window() {
+        let dev = Device::Cpu;
+        for use_difference in [true, false] {
+            let cfg = ModelConfig {
+                temporal_padding: TemporalPadding::Valid,
+                use_difference,
+                ..Default::default()
+            };
+            let vm = VarMap::new();
+            let model = Stdgcn::new(
+                &cfg,
+                &a_hat(true, &dev).unwrap(),
+                VarBuilder::from_varmap(&vm, DType::F32, &dev),
+            )
+            .unwrap();
+            let series = Tensor::randn(0f32, 1., (1, 101, 16), &dev).unwrap();
+            let a = stages(&model, &series.narrow(1, 0, 100).unwrap());
+            let b = stages(&model, &series.narrow(1, 1, 100).unwrap());
+            assert_eq!(a.len(), b.len());
+            for ((name, a), (_, b)) in a.iter().zip(&b) {
+                let t = a.dim(2).unwrap();
+                let d = (a.narrow(2, 1, t - 1).unwrap() - b.narrow(2, 0, t - 1).unwrap())
+                    .unwrap()
+                    .abs()
+                    .unwrap()
+                    .max_all()
+                    .unwrap()
+                    .to_scalar::<f32>()
+                    .unwrap();
+                assert!(d < 1e-5, "{name}: {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn wrong_input_shape_is_an_error() {
+        let dev = Device::Cpu;
+        let cfg = ModelConfig::default();
+        let vm = VarMap::new();
+        let model = Stdgcn::new(
+            &cfg,
+            &a_hat(true, &dev).unwrap(),
+            VarBuilder::from_varmap(&vm, DType::F32, &dev),
+        )
+        .unwrap();
+        for shape in [vec![1, 99, 16], vec![1, 100, 15], vec![100, 16]] {
+            let x = Tensor::zeros(shape.clone(), DType::F32, &dev).unwrap();
+            let e = model.forward_t(&x, false).unwrap_err().to_string();
+            assert!(
+                e.contains("[batch, 100 time steps, 16 variables]"),
+                "{shape:?}: {e}"
+            );
+        }
+        let bad_a = Tensor::eye(15, DType::F32, &dev).unwrap();
+        assert!(Stdgcn::new(&cfg, &bad_a, VarBuilder::from_varmap(&vm, DType::F32, &dev)).is_err());
+    }
+}
