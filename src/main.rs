@@ -27,6 +27,8 @@ enum Command {
     Inspect(uavdiag::telemetry::inspect::InspectArgs),
     /// Fly a simulated quadrotor and report (or record) its telemetry.
     Sim(uavdiag::sim::cli::SimArgs),
+    /// Print the association graph (--model: the network's shapes and costs).
+    Graph(uavdiag::graph::GraphArgs),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +39,7 @@ fn main() -> ExitCode {
         Command::Status(args) => uavdiag::diagnosis::client::run_cli(args),
         Command::Inspect(args) => uavdiag::telemetry::inspect::run_cli(args),
         Command::Sim(args) => uavdiag::sim::cli::run_cli(args),
+        Command::Graph(args) => uavdiag::graph::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
