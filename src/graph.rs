@@ -301,7 +301,7 @@ pub struct GraphArgs {
     /// Temporal padding of the network shown by --model: same (the paper) or valid.
     #[arg(long, default_value = "same", value_parser = ["same", "valid"])]
     pub padding: String,
-    /// With --model, time this many batch-1 forwards (random weights, eval mode).
+    /// Time this many batch-1 forwards, median per stage (random weights, eval mode; implies --model).
     #[arg(long, value_name = "N")]
     pub time: Option<usize>,
 }

@@ -4,6 +4,20 @@
 //! Layout inside the network is `[batch, channels, time, nodes]`; the input
 //! of [`Stdgcn::forward_t`] is `[batch, time, nodes]` normalised, that of
 //! [`Diagnoser`] raw SI samples.
+//!
+//! Choices the paper leaves open, made here (the NumPy reference in
+//! `tests/python/reference_forward.py` implements the same):
+//! - Difference layer, same padding: Δᵏ is zero at the first k ticks, where
+//!   it is undefined (so its last T − D columns equal the valid output).
+//! - Same padding of the gated convolutions is symmetric zero padding
+//!   ((K − 1)/2 each side), as `padding=4` in PyTorch or Paddle.
+//! - The graph convolution is linear (Θ·xÂ + b, eq. 9); the GLUs carry the
+//!   non-linearity.
+//! - STGCM: y = BN(G2(GC(G1(x))) + R(x)), batch norm last as in Table 3; R
+//!   is a 1×1 convolution when the channel count changes, else identity.
+//! - Batch norm: ε = 1e-5, momentum 0.1 (PyTorch's defaults).
+//! - The faulty-variable head (ours, not the paper's) is one linear
+//!   `head_channels → 1` shared by all nodes on the pooled features.
 
 pub mod config;
 pub mod diagnoser;
