@@ -43,6 +43,14 @@ pub struct ModelConfig {
     /// false: no difference layer, the input is one channel.
     pub use_difference: bool,
     pub temporal_padding: TemporalPadding,
+    /// Feed yaw's level (order-0 channel) to the network. Off by default:
+    /// yaw is relative to the window's first sample, an offset that changes
+    /// every tick, so with it off every column depends only on yaw's
+    /// differences (heading carries no sensor-health information, and an
+    /// exact streaming runner needs columns that do not move with the
+    /// window). Without a difference layer this removes yaw altogether.
+    #[serde(default)]
+    pub yaw_level: bool,
 }
 
 impl Default for ModelConfig {
@@ -59,6 +67,7 @@ impl Default for ModelConfig {
             use_graph: true,
             use_difference: true,
             temporal_padding: TemporalPadding::Same,
+            yaw_level: false,
         }
     }
 }

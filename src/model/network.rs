@@ -30,6 +30,9 @@ pub struct Stdgcn {
     config: ModelConfig,
     a_hat: Tensor,
     pub(crate) difference: Option<Difference>,
+    /// `[1, C_in, 1, N]` ones with zero on yaw's order-0 channel, when
+    /// `yaw_level` is off.
+    pub(crate) yaw_mask: Option<Tensor>,
     pub(crate) blocks: Vec<Stgcm>,
     pub(crate) head: Head,
 }
@@ -54,6 +57,18 @@ impl Stdgcn {
         let difference = config
             .use_difference
             .then(|| Difference::new(config.diff_order, padding));
+        let yaw_mask = if config.yaw_level {
+            None
+        } else {
+            let c = config.input_channels();
+            let mut m = vec![1f32; c * config.n_vars];
+            m[crate::variables::Var::Yaw.index()] = 0.0;
+            Some(Tensor::from_vec(
+                m,
+                (1, c, 1, config.n_vars),
+                a_hat.device(),
+            )?)
+        };
         let mut blocks = Vec::with_capacity(config.channels.len());
         let mut c_in = config.input_channels();
         for (i, &c_out) in config.channels.iter().enumerate() {
@@ -81,6 +96,7 @@ impl Stdgcn {
             config: config.clone(),
             a_hat,
             difference,
+            yaw_mask,
             blocks,
             head,
         })
@@ -139,6 +155,9 @@ impl Stdgcn {
             h = d.forward(&h)?;
             tap("difference", &h);
         }
+        if let Some(mask) = &self.yaw_mask {
+            h = h.broadcast_mul(mask)?;
+        }
         for (i, block) in self.blocks.iter().enumerate() {
             h = block.forward_tapped(&h, train, &format!("stgcm{}", i + 1), tap)?;
         }
@@ -163,6 +182,51 @@ mod tests {
             })
             .unwrap();
         out
+    }
+
+    /// With `yaw_level` off the network sees yaw only through its
+    /// differences: a constant yaw offset changes nothing; with it on, it does.
+    #[test]
+    fn yaw_level_off_ignores_a_yaw_offset() {
+        let dev = Device::Cpu;
+        for (use_difference, yaw_level) in [(true, false), (false, false), (true, true)] {
+            let cfg = ModelConfig {
+                use_difference,
+                yaw_level,
+                ..Default::default()
+            };
+            let vm = VarMap::new();
+            let model = Stdgcn::new(
+                &cfg,
+                &a_hat(true, &dev).unwrap(),
+                VarBuilder::from_varmap(&vm, DType::F32, &dev),
+            )
+            .unwrap();
+            let x = Tensor::randn(0f32, 1., (2, 100, 16), &dev).unwrap();
+            let mut offset = vec![0f32; 16];
+            offset[crate::variables::Var::Yaw.index()] = 3.0;
+            let shifted = x
+                .broadcast_add(&Tensor::from_vec(offset, (1, 1, 16), &dev).unwrap())
+                .unwrap();
+            let (a, _) = model.forward_t(&x, false).unwrap();
+            let (b, _) = model.forward_t(&shifted, false).unwrap();
+            let d = (a - b)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            if yaw_level {
+                assert!(d > 1e-4, "yaw level on: the offset should matter ({d})");
+            } else {
+                assert!(
+                    d < 1e-5,
+                    "yaw level off (difference {use_difference}): offset changed logits by {d}"
+                );
+            }
+        }
     }
 
     /// What a streaming runner relies on: with valid padding, every column of
