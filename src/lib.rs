@@ -22,6 +22,8 @@ pub mod telemetry;
 
 // Training and evaluation.
 pub mod dataset;
+pub mod flights;
+pub mod metrics;
 pub mod train;
 
 // The daemon.
@@ -32,3 +34,4 @@ pub mod link;
 
 pub mod logging;
 pub mod plot;
+pub mod progress;

@@ -1,0 +1,89 @@
+//! Healthy flights for datasets: simulated ones, through the very extraction
+//! and resampling the daemon runs live, and users' logs.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use mavlink::MavHeader;
+
+use crate::series::FlightSeries;
+use crate::sim::{self, Profile, SimConfig};
+use crate::telemetry::import::{self, ImportConfig};
+
+/// How a batch of simulated flights is drawn.
+#[derive(Debug, Clone)]
+pub struct SimBatch {
+    /// Seeds of the flights (one flight, and one random airframe, per seed).
+    pub seeds: std::ops::Range<u64>,
+    pub duration_s: f64,
+    /// Profiles, used in turn.
+    pub profiles: Vec<Profile>,
+    pub rate_hz: f64,
+}
+
+/// Fly one simulated flight and turn its MAVLink into the 16-variable series.
+/// Ticks while the vehicle is disarmed are marked invalid: the daemon does not
+/// diagnose a parked vehicle, so no window should be made of them.
+pub fn simulate(cfg: SimConfig, import_cfg: &ImportConfig) -> Result<FlightSeries> {
+    let seed = cfg.seed;
+    let flight = sim::fly(cfg).with_context(|| format!("simulating flight seed {seed}"))?;
+    let header = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    let messages = flight.messages.iter().map(|(_, m)| (header, m.clone()));
+    let (mut series, _) = import::series_from_messages(messages, import_cfg)
+        .with_context(|| format!("extracting the telemetry of simulated flight seed {seed}"))?;
+    series.source = flight.source.clone();
+    // Truth is time-ordered; walk it beside the ticks.
+    let mut k = 0;
+    for i in 0..series.len() {
+        let t = series.time_of(i);
+        while k + 1 < flight.truth.len() && flight.truth[k + 1].t_s <= t {
+            k += 1;
+        }
+        if flight.truth.get(k).is_some_and(|s| !s.armed) {
+            series.valid[i] = false;
+        }
+    }
+    Ok(series)
+}
+
+/// A batch of simulated flights, in seed order.
+pub fn simulate_batch(batch: &SimBatch, progress: bool) -> Result<Vec<FlightSeries>> {
+    let mut import_cfg = ImportConfig::default();
+    import_cfg.resample.rate_hz = batch.rate_hz;
+    let bar =
+        progress.then(|| crate::progress::bar(batch.seeds.clone().count() as u64, "simulating"));
+    let mut out = Vec::new();
+    for (i, seed) in batch.seeds.clone().enumerate() {
+        let cfg = SimConfig {
+            seed,
+            duration_s: batch.duration_s,
+            profile: batch.profiles[i % batch.profiles.len()],
+            // Half the flights start on the ground: the daemon sees take-offs too.
+            takeoff: seed % 2 == 0,
+            landing: false,
+            ..SimConfig::default()
+        };
+        out.push(simulate(cfg, &import_cfg)?);
+        if let Some(b) = &bar {
+            b.inc(1);
+        }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    Ok(out)
+}
+
+/// A user's log (.tlog, DataFlash .bin or text .log) as a series.
+pub fn from_log(path: &Path, import_cfg: &ImportConfig) -> Result<FlightSeries> {
+    let (series, report) = import::import_file(path, import_cfg)
+        .with_context(|| format!("importing {}", path.display()))?;
+    for p in report.problems() {
+        tracing::warn!("{}: {p}", path.display());
+    }
+    Ok(series)
+}
