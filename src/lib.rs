@@ -6,6 +6,7 @@
 //! feed training ([`dataset`], [`train`]) from the simulator ([`sim`]) and
 //! from real logs, so what is trained is what runs.
 
+pub mod alloc_tuning;
 pub mod classes;
 pub mod series;
 pub mod series_csv;
@@ -25,6 +26,7 @@ pub mod dataset;
 pub mod flights;
 pub mod metrics;
 pub mod train;
+pub mod train_cli;
 
 // The daemon.
 pub mod config;

@@ -29,9 +29,16 @@ enum Command {
     Sim(uavdiag::sim::cli::SimArgs),
     /// Print the association graph (--model: the network's shapes and costs).
     Graph(uavdiag::graph::GraphArgs),
+    /// Build a labelled dataset from simulated flights and/or logs.
+    Dataset(uavdiag::train_cli::BuildDatasetArgs),
+    /// Train an STDGCN (the paper's Table 4 by default).
+    Train(uavdiag::train_cli::TrainArgs),
+    /// Evaluate a model on flights it never saw.
+    Eval(uavdiag::train_cli::EvalArgs),
 }
 
 fn main() -> ExitCode {
+    uavdiag::alloc_tuning::keep_large_allocations();
     uavdiag::logging::init();
     let cli = Cli::parse();
     let result = match cli.command {
@@ -40,6 +47,9 @@ fn main() -> ExitCode {
         Command::Inspect(args) => uavdiag::telemetry::inspect::run_cli(args),
         Command::Sim(args) => uavdiag::sim::cli::run_cli(args),
         Command::Graph(args) => uavdiag::graph::run_cli(args),
+        Command::Dataset(args) => uavdiag::train_cli::run_dataset(args),
+        Command::Train(args) => uavdiag::train_cli::run_train(args),
+        Command::Eval(args) => uavdiag::train_cli::run_eval(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,403 @@
+//! `uavdiag dataset`, `uavdiag train` and `uavdiag eval`: flights in,
+//! model and honest numbers out. Evaluation always uses flights the model
+//! never saw: other simulator seeds (hence other random airframes), other
+//! profiles, or the user's logs.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use crate::dataset::{self, Dataset, DatasetConfig, Example, Protocol};
+use crate::flights::{self, SimBatch};
+use crate::metrics::Confusion;
+use crate::model::{self, ModelConfig, Provenance, TemporalPadding};
+use crate::series::FlightSeries;
+use crate::sim::Profile;
+use crate::telemetry::inspect::ImportArgs;
+use crate::train::{self, TrainConfig};
+
+/// Where healthy flights come from.
+#[derive(Args, Debug, Clone)]
+pub struct FlightSource {
+    /// Simulated flights to fly (one random airframe each).
+    #[arg(long, default_value_t = 40)]
+    pub flights: u64,
+    /// First simulator seed; flights use seeds seed..seed+flights.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Length of each simulated flight (s).
+    #[arg(long, default_value_t = 240.0)]
+    pub duration: f64,
+    /// Profiles flown in turn.
+    #[arg(long, value_delimiter = ',', default_value = "manual,mission,mixed")]
+    pub profiles: Vec<String>,
+    /// Real logs (.tlog, .bin, .log) to use as more healthy flights.
+    #[arg(long = "log")]
+    pub logs: Vec<PathBuf>,
+    /// Flights saved by `uavdiag dataset` (a folder of CSV files).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Tick rate (Hz) of the series.
+    #[arg(long, default_value_t = 10.0)]
+    pub rate: f64,
+    #[command(flatten)]
+    pub import: ImportArgs,
+}
+
+impl FlightSource {
+    pub fn load(&self, progress: bool) -> Result<Vec<FlightSeries>> {
+        let mut out = Vec::new();
+        if let Some(dir) = &self.data {
+            let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+                .with_context(|| format!("reading {}", dir.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+                .collect();
+            paths.sort();
+            for p in paths {
+                out.push(crate::series_csv::read_csv(&p)?);
+            }
+        } else if self.flights > 0 {
+            let profiles = self
+                .profiles
+                .iter()
+                .map(|p| parse_profile(p))
+                .collect::<Result<Vec<_>>>()?;
+            let batch = SimBatch {
+                seeds: self.seed..self.seed + self.flights,
+                duration_s: self.duration,
+                profiles,
+                rate_hz: self.rate,
+            };
+            out.extend(flights::simulate_batch(&batch, progress)?);
+        }
+        let mut import_cfg = self.import.config();
+        import_cfg.resample.rate_hz = self.rate;
+        for log in &self.logs {
+            out.push(flights::from_log(log, &import_cfg)?);
+        }
+        if out.is_empty() {
+            bail!("no flights: give --flights N, --data DIR or --log FILE");
+        }
+        Ok(out)
+    }
+
+    fn describe(&self) -> String {
+        let mut d = Vec::new();
+        if let Some(dir) = &self.data {
+            d.push(format!("flights from {}", dir.display()));
+        } else if self.flights > 0 {
+            d.push(format!(
+                "{} simulated flights (seeds {}..{}, {} s, profiles {}, random airframes)",
+                self.flights,
+                self.seed,
+                self.seed + self.flights,
+                self.duration,
+                self.profiles.join("/")
+            ));
+        }
+        for l in &self.logs {
+            d.push(l.display().to_string());
+        }
+        d.join("; ")
+    }
+}
+
+fn parse_profile(s: &str) -> Result<Profile> {
+    Ok(match s.trim() {
+        "manual" => Profile::Manual,
+        "mission" => Profile::Mission,
+        "mixed" => Profile::Mixed,
+        "hover" => Profile::Hover,
+        other => bail!("unknown profile '{other}' (expected manual, mission, mixed or hover)"),
+    })
+}
+
+/// Dataset options shared by train and eval.
+#[derive(Args, Debug, Clone)]
+pub struct DatasetArgs {
+    #[arg(long, value_enum, default_value_t = Protocol::Onboard)]
+    pub protocol: Protocol,
+    /// Stride between faulty windows (default: the protocol's).
+    #[arg(long)]
+    pub stride: Option<usize>,
+    /// Faulty copies of each flight (onboard protocol).
+    #[arg(long)]
+    pub faults_per_flight: Option<usize>,
+    /// Seed of fault placement.
+    #[arg(long, default_value_t = 1)]
+    pub fault_seed: u64,
+}
+
+impl DatasetArgs {
+    fn config(&self) -> DatasetConfig {
+        let mut c = DatasetConfig::for_protocol(self.protocol);
+        if let Some(s) = self.stride {
+            c.stride = s;
+        }
+        if let Some(f) = self.faults_per_flight {
+            c.faults_per_flight = f;
+        }
+        c.seed = self.fault_seed;
+        c
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct BuildDatasetArgs {
+    #[command(flatten)]
+    pub source: FlightSource,
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
+    /// Folder to write the healthy flights to (CSV, one per flight), for
+    /// `train --data` and `plot`.
+    #[arg(short, long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn run_dataset(args: BuildDatasetArgs) -> Result<()> {
+    let flights = args.source.load(true)?;
+    let ds = Dataset::build(&flights, &args.dataset.config())?;
+    println!("{} flights, {} windows", flights.len(), ds.len());
+    for (c, n) in crate::classes::FaultClass::ALL.iter().zip(ds.class_counts()) {
+        println!("  {:>8}: {n}", c.name());
+    }
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for (i, f) in flights.iter().enumerate() {
+            crate::series_csv::write_csv(f, dir.join(format!("flight{i:04}.csv")))?;
+        }
+        println!("wrote {} flights to {}", flights.len(), dir.display());
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    pub source: FlightSource,
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
+    /// Where to write the model.
+    #[arg(short, long, default_value = "models/stdgcn.safetensors")]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 50)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 32)]
+    pub batch: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Early stop after this many epochs without a better validation loss (0: never).
+    #[arg(long, default_value_t = 8)]
+    pub patience: usize,
+    /// Share of flights held out for validation (early stopping).
+    #[arg(long, default_value_t = 0.15)]
+    pub val_fraction: f64,
+    /// Seed of initialisation and shuffling.
+    #[arg(long, default_value_t = 0)]
+    pub train_seed: u64,
+    /// Temporal padding: same (the paper) or valid (exact streaming).
+    #[arg(long, value_enum, default_value_t = PaddingArg::Valid)]
+    pub padding: PaddingArg,
+    /// STDGCN-non-A: self-loops only.
+    #[arg(long)]
+    pub no_graph: bool,
+    /// No difference layer.
+    #[arg(long)]
+    pub no_difference: bool,
+    /// The paper's random 80/20 split of windows (paper protocol only;
+    /// windows of one flight land in both sets).
+    #[arg(long)]
+    pub random_split: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum PaddingArg {
+    Same,
+    Valid,
+}
+
+pub fn run_train(args: TrainArgs) -> Result<()> {
+    let started = std::time::Instant::now();
+    let flights = args.source.load(!args.quiet)?;
+    let ds_cfg = args.dataset.config();
+    let ds = Dataset::build(&flights, &ds_cfg)?;
+    let (train_ex, val_ex) = if args.random_split {
+        ds.random_window_split(args.val_fraction, args.train_seed)
+    } else {
+        let (tr, va) = dataset::split_flights(flights.len(), args.val_fraction, args.train_seed);
+        (ds.subset_flights(&tr), ds.subset_flights(&va))
+    };
+    tracing::info!(
+        "{} flights → {} training and {} validation windows",
+        flights.len(),
+        train_ex.len(),
+        val_ex.len()
+    );
+    let model_cfg = ModelConfig {
+        use_graph: !args.no_graph,
+        use_difference: !args.no_difference,
+        temporal_padding: match args.padding {
+            PaddingArg::Same => TemporalPadding::Same,
+            PaddingArg::Valid => TemporalPadding::Valid,
+        },
+        ..ModelConfig::default()
+    };
+    let cfg = TrainConfig {
+        epochs: args.epochs,
+        batch_size: args.batch,
+        learning_rate: args.lr,
+        patience: args.patience,
+        seed: args.train_seed,
+        progress: !args.quiet,
+        ..TrainConfig::default()
+    };
+    let out_dir = args.out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let ckpt = tempdir_beside(&args.out)?;
+    let provenance = Provenance {
+        data: format!("{}; protocol {:?}, {} windows", args.source.describe(), ds_cfg.protocol, ds.len()),
+        seed: args.train_seed,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        date: today(),
+        metrics: serde_json::Value::Null,
+    };
+    let mut trained = train::train(&ds, &train_ex, &val_ex, &model_cfg, &cfg, Some(&ckpt), args.source.rate, provenance)?;
+    let diag = trained.diagnoser()?;
+    let val = train::evaluate(&diag, &ds, &val_ex, 0.9)?;
+    println!("validation ({} windows of held-out flights):\n{}", val_ex.len(), val.to_text());
+    trained.meta.provenance.metrics = serde_json::json!({
+        "validation": summary(&val),
+        "best_epoch": trained.best_epoch,
+        "epochs_run": trained.history.len(),
+        "train_seconds": trained.seconds,
+        "total_seconds": started.elapsed().as_secs_f64(),
+    });
+    trained.save(&args.out)?;
+    let curves = args.out.with_extension("curves.png");
+    let history: Vec<crate::plot::EpochStats> = trained
+        .history
+        .iter()
+        .map(|h| crate::plot::EpochStats {
+            epoch: h.epoch,
+            train_loss: h.train_loss as f32,
+            train_acc: h.train_acc as f32,
+            val_loss: h.val_loss as f32,
+            val_acc: h.val_acc as f32,
+        })
+        .collect();
+    crate::plot::plot_training_curves(&history, &curves)?;
+    let _ = std::fs::remove_dir_all(&ckpt);
+    println!(
+        "wrote {} and {} ({:.0} s training, {:.0} s in all)",
+        args.out.display(),
+        curves.display(),
+        trained.seconds,
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// The model to evaluate.
+    #[arg(default_value = "models/stdgcn.safetensors")]
+    pub model: PathBuf,
+    #[command(flatten)]
+    pub source: FlightSource,
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
+    /// Probability above which the daemon alarms (counts healthy windows above it).
+    #[arg(long, default_value_t = 0.9)]
+    pub alarm_threshold: f32,
+    /// Write the report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Draw the confusion matrix here.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+}
+
+pub fn run_eval(args: EvalArgs) -> Result<()> {
+    let diag = model::Diagnoser::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    if (diag.meta().rate_hz - args.source.rate).abs() > 1e-9 {
+        bail!(
+            "model {} was trained at {} Hz, the flights would be resampled at {} Hz (--rate)",
+            args.model.display(),
+            diag.meta().rate_hz,
+            args.source.rate
+        );
+    }
+    let flights = args.source.load(true)?;
+    let ds = Dataset::build(&flights, &args.dataset.config())?;
+    let conf = train::evaluate(&diag, &ds, &ds.examples, args.alarm_threshold)?;
+    println!("{} — {}\n{}", args.model.display(), args.source.describe(), conf.to_text());
+    if let Some(p) = &args.json {
+        let report = serde_json::json!({
+            "model": args.model.display().to_string(),
+            "flights": args.source.describe(),
+            "protocol": args.dataset.protocol,
+            "alarm_threshold": args.alarm_threshold,
+            "metrics": summary(&conf),
+        });
+        std::fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &args.png {
+        let labels = crate::classes::names();
+        crate::plot::plot_confusion(&conf.matrix, &labels, "held-out flights", p)?;
+    }
+    Ok(())
+}
+
+/// The numbers a report keeps.
+pub fn summary(c: &Confusion) -> serde_json::Value {
+    serde_json::json!({
+        "windows": c.total(),
+        "accuracy": c.accuracy(),
+        "macro_f1": c.macro_f1(),
+        "per_class": c.per_class(),
+        "faulty_variable_accuracy": c.var_accuracy(),
+        "faulty_windows_with_variable": c.var_total,
+        "healthy_alarms": c.healthy_alarms,
+        "healthy_max_fault_prob": c.healthy_max_fault_prob,
+        "confusion": c.matrix,
+    })
+}
+
+/// Evaluate on examples of a dataset (for tests and ablations).
+pub fn evaluate_examples(diag: &model::Diagnoser, ds: &Dataset, ex: &[Example]) -> Result<Confusion> {
+    train::evaluate(diag, ds, ex, 0.9)
+}
+
+fn tempdir_beside(out: &Path) -> Result<PathBuf> {
+    let dir = std::env::temp_dir().join(format!(
+        "uavdiag-train-{}-{}",
+        std::process::id(),
+        out.file_stem().and_then(|s| s.to_str()).unwrap_or("model")
+    ));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
+fn today() -> String {
+    // Days since the epoch → civil date (Howard Hinnant's algorithm), to
+    // avoid a date crate for one field.
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let z = secs.div_euclid(86_400) + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
+}
