@@ -43,6 +43,13 @@ pub struct ModelConfig {
     /// false: no difference layer, the input is one channel.
     pub use_difference: bool,
     pub temporal_padding: TemporalPadding,
+    /// false: the yaw node's level channel (order 0 of the difference layer,
+    /// or the only channel without one) is zeroed, so the network sees yaw
+    /// only through its differences. Yaw is relative to the window's first
+    /// sample, an offset that changes every tick; without its level every
+    /// column is independent of it (what a streaming runner needs).
+    #[serde(default)]
+    pub yaw_level: bool,
 }
 
 impl Default for ModelConfig {
@@ -59,6 +66,7 @@ impl Default for ModelConfig {
             use_graph: true,
             use_difference: true,
             temporal_padding: TemporalPadding::Same,
+            yaw_level: false,
         }
     }
 }

@@ -10,6 +10,7 @@ use super::head::Head;
 use super::stgcm::Stgcm;
 use super::Tap;
 use crate::graph::AssociationGraph;
+use crate::variables::Var;
 
 /// Â of the graph a configuration uses, as a `[16, 16]` f32 tensor.
 pub fn a_hat(use_graph: bool, device: &Device) -> Result<Tensor> {
@@ -30,6 +31,9 @@ pub struct Stdgcn {
     config: ModelConfig,
     a_hat: Tensor,
     pub(crate) difference: Option<Difference>,
+    /// `[1, C_in, 1, N]` ones with a zero at (level channel, yaw node), when
+    /// `!config.yaw_level`.
+    yaw_level_mask: Option<Tensor>,
     pub(crate) blocks: Vec<Stgcm>,
     pub(crate) head: Head,
 }
@@ -67,6 +71,16 @@ impl Stdgcn {
             )?);
             c_in = c_out;
         }
+        let yaw_level_mask = if config.yaw_level {
+            None
+        } else {
+            let (c, n) = (config.input_channels(), config.n_vars);
+            let mut mask = vec![1f32; c * n];
+            if let Some(m) = mask.get_mut(Var::Yaw.index()) {
+                *m = 0.0; // channel 0 is the level
+            }
+            Some(Tensor::from_vec(mask, (1, c, 1, n), a_hat.device())?)
+        };
         let head = Head::new(
             c_in,
             config.head_channels,
@@ -81,6 +95,7 @@ impl Stdgcn {
             config: config.clone(),
             a_hat,
             difference,
+            yaw_level_mask,
             blocks,
             head,
         })
@@ -137,6 +152,11 @@ impl Stdgcn {
         let mut h = x.to_dtype(DType::F32)?.unsqueeze(1)?;
         if let Some(d) = &self.difference {
             h = d.forward(&h)?;
+        }
+        if let Some(mask) = &self.yaw_level_mask {
+            h = h.broadcast_mul(mask)?;
+        }
+        if self.difference.is_some() {
             tap("difference", &h);
         }
         for (i, block) in self.blocks.iter().enumerate() {

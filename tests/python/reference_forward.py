@@ -116,12 +116,18 @@ def stgcm(x, p, prefix, a_hat, valid):
     return batch_norm_eval(h + r, p, f"{prefix}.bn")
 
 
-def forward(x, p, cfg, a_hat):
-    """x [B,T,N] normalised -> (class logits [B,C], node logits [B,N])."""
+def forward(x, p, cfg, a_hat, yaw):
+    """x [B,T,N] normalised -> (class logits [B,C], node logits [B,N]); yaw is
+    the yaw node's index."""
     valid = cfg["temporal_padding"] == "valid"
     h = x[:, None, :, :]
     if cfg["use_difference"]:
         h = difference(h, cfg["diff_order"], valid)
+    if not cfg.get("yaw_level", False):
+        # The network sees yaw only through its differences: its level
+        # (order 0, or the only channel) is zeroed.
+        h = h.copy()
+        h[:, 0, :, yaw] = 0.0
     for i in range(len(cfg["channels"])):
         h = stgcm(h, p, f"stgcm{i + 1}", a_hat, valid)
     h = gated_conv(h, p["head.temporal.weight"], p["head.temporal.bias"], valid)
@@ -154,7 +160,7 @@ def main(argv):
     if x.shape[1:] != (meta["window"], len(meta["variables"])):
         raise ValueError(f"windows have shape {x.shape}")
     a_hat = normalized_adjacency(meta["variables"], meta["graph_edges"])
-    class_logits, node_logits = forward(x, params, cfg, a_hat)
+    class_logits, node_logits = forward(x, params, cfg, a_hat, meta["variables"].index("yaw"))
     out = {
         "class_logits": class_logits.tolist(),
         "node_logits": node_logits.tolist(),
