@@ -17,6 +17,12 @@ pub mod network;
 pub mod stgcm;
 pub mod weights;
 
+// The incremental (one column per tick) runner.
+mod column_ring;
+pub mod stream;
+pub mod stream_error;
+pub mod stream_kernel;
+
 pub mod output;
 pub use output::Inference;
 
@@ -24,6 +30,8 @@ pub use config::{ModelConfig, TemporalPadding};
 pub use diagnoser::Diagnoser;
 pub use error::ModelError;
 pub use network::{a_hat, Stdgcn};
+pub use stream::StreamingStdgcn;
+pub use stream_error::StreamError;
 pub use weights::{save, ModelMeta, Provenance};
 
 /// Observer of intermediate outputs: `(stage name, tensor)`.
