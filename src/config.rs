@@ -11,6 +11,8 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::telemetry::extract::ImuSource;
+
 /// The whole configuration file.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -121,53 +123,20 @@ impl<'de> Deserialize<'de> for SystemId {
     }
 }
 
-/// Where the body rates come from (see ARCHITECTURE.md: the raw gyro by default).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum, Default,
-)]
-#[serde(rename_all = "snake_case")]
-#[value(rename_all = "snake_case")]
-pub enum GyroSource {
-    /// RAW_IMU xgyro.. (mrad/s) and xacc.. (milli-g): the first IMU, uncorrected.
-    #[default]
-    RawImu,
-    /// SCALED_IMU (first IMU).
-    ScaledImu,
-    /// SCALED_IMU2 (second IMU).
-    ScaledImu2,
-    /// SCALED_IMU3 (third IMU).
-    ScaledImu3,
-    /// HIGHRES_IMU (rad/s, m/s²); ArduPilot 4.5 does not stream it, 4.7 does.
-    HighresImu,
-    /// ATTITUDE rollspeed.. (EKF output; blind to a single gyro's faults).
-    Attitude,
-}
+/// `telemetry.gyro_source` in the file: the source's name with underscores
+/// (`raw_imu`), as the shipped config writes it; dashes (`raw-imu`, the CLI
+/// form of `uavdiag inspect`) are accepted too.
+mod imu_source_name {
+    use super::ImuSource;
+    use serde::{Deserialize, Deserializer, Serializer};
 
-impl GyroSource {
-    /// The IMU message to stream for this source: its gyro (and the same IMU's
-    /// accelerometer). With `attitude` the rates come from ATTITUDE, and the
-    /// accelerations still need RAW_IMU.
-    pub fn imu_message_id(self) -> u32 {
-        use mavlink::dialects::ardupilotmega::*;
-        use mavlink::MessageData;
-        match self {
-            GyroSource::RawImu | GyroSource::Attitude => RAW_IMU_DATA::ID,
-            GyroSource::ScaledImu => SCALED_IMU_DATA::ID,
-            GyroSource::ScaledImu2 => SCALED_IMU2_DATA::ID,
-            GyroSource::ScaledImu3 => SCALED_IMU3_DATA::ID,
-            GyroSource::HighresImu => HIGHRES_IMU_DATA::ID,
-        }
+    pub fn serialize<S: Serializer>(src: &ImuSource, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&src.name().replace('-', "_"))
     }
 
-    /// The MAVLink name of [`Self::imu_message_id`].
-    pub fn imu_message_name(self) -> &'static str {
-        match self {
-            GyroSource::RawImu | GyroSource::Attitude => "RAW_IMU",
-            GyroSource::ScaledImu => "SCALED_IMU",
-            GyroSource::ScaledImu2 => "SCALED_IMU2",
-            GyroSource::ScaledImu3 => "SCALED_IMU3",
-            GyroSource::HighresImu => "HIGHRES_IMU",
-        }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<ImuSource, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
     }
 }
 
@@ -175,8 +144,10 @@ impl GyroSource {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TelemetryConfig {
-    /// Source of the body rates (and accelerations).
-    pub gyro_source: GyroSource,
+    /// Source of the body rates (and accelerations): the telemetry's own type,
+    /// so the extractor and the stream requests cannot disagree.
+    #[serde(with = "imu_source_name")]
+    pub gyro_source: ImuSource,
     /// The model's tick on the vehicle clock, Hz (the weights were trained at one rate).
     pub rate_hz: f64,
     /// Ask the autopilot for the streams (MAV_CMD_SET_MESSAGE_INTERVAL).
@@ -191,7 +162,7 @@ pub struct TelemetryConfig {
 impl Default for TelemetryConfig {
     fn default() -> Self {
         TelemetryConfig {
-            gyro_source: GyroSource::RawImu,
+            gyro_source: ImuSource::RawImu,
             rate_hz: 10.0,
             request_streams: true,
             request_interval_ms: None,
@@ -201,6 +172,21 @@ impl Default for TelemetryConfig {
 }
 
 impl TelemetryConfig {
+    /// The IMU message to stream: the gyro's, which also carries the
+    /// accelerations; with `attitude` the rates come from ATTITUDE and the
+    /// accelerations still need RAW_IMU.
+    pub fn imu_message_name(&self) -> &'static str {
+        self.gyro_source.accel_message()
+    }
+
+    /// The MAVLink id of [`Self::imu_message_name`].
+    pub fn imu_message_id(&self) -> u32 {
+        use mavlink::Message;
+        let name = self.imu_message_name();
+        mavlink::dialects::ardupilotmega::MavMessage::message_id_from_name(name)
+            .unwrap_or_else(|| unreachable!("{name} is a message of the dialect"))
+    }
+
     /// The stream interval to request, microseconds.
     pub fn request_interval_us(&self) -> u32 {
         match self.request_interval_ms {
@@ -535,9 +521,10 @@ pub struct Overrides {
     /// Our component id (link.component_id).
     #[arg(long, value_name = "ID")]
     pub component_id: Option<u8>,
-    /// Body-rate source (telemetry.gyro_source).
-    #[arg(long, value_enum)]
-    pub gyro_source: Option<GyroSource>,
+    /// Body-rate source (telemetry.gyro_source): raw_imu, scaled_imu,
+    /// scaled_imu2, scaled_imu3, highres_imu or attitude.
+    #[arg(long, value_name = "SOURCE")]
+    pub gyro_source: Option<ImuSource>,
     /// Model tick rate on the vehicle clock (telemetry.rate_hz).
     #[arg(long, value_name = "HZ")]
     pub rate_hz: Option<f64>,
@@ -681,7 +668,7 @@ mod tests {
             overrides: Overrides {
                 link: Some("tcpout:127.0.0.1:5760".into()),
                 system_id: Some(SystemId::Fixed(3)),
-                gyro_source: Some(GyroSource::ScaledImu2),
+                gyro_source: Some(ImuSource::ScaledImu2),
                 no_request_streams: true,
                 alarm_threshold: Some(0.95),
                 ..Overrides::default()
@@ -690,7 +677,7 @@ mod tests {
         let c = args.resolve().unwrap();
         assert_eq!(c.link.url, "tcpout:127.0.0.1:5760");
         assert_eq!(c.link.system_id, SystemId::Fixed(3));
-        assert_eq!(c.telemetry.gyro_source, GyroSource::ScaledImu2);
+        assert_eq!(c.telemetry.gyro_source, ImuSource::ScaledImu2);
         assert!(!c.telemetry.request_streams);
         assert_eq!(c.decision.alarm_threshold, 0.95);
 
@@ -715,11 +702,29 @@ mod tests {
 
     #[test]
     fn gyro_sources_map_to_their_messages() {
-        assert_eq!(GyroSource::RawImu.imu_message_id(), 27);
-        assert_eq!(GyroSource::ScaledImu.imu_message_id(), 26);
-        assert_eq!(GyroSource::ScaledImu2.imu_message_id(), 116);
-        assert_eq!(GyroSource::ScaledImu3.imu_message_id(), 129);
-        assert_eq!(GyroSource::HighresImu.imu_message_id(), 105);
-        assert_eq!(GyroSource::Attitude.imu_message_id(), 27);
+        let id = |g: ImuSource| {
+            TelemetryConfig {
+                gyro_source: g,
+                ..TelemetryConfig::default()
+            }
+            .imu_message_id()
+        };
+        assert_eq!(id(ImuSource::RawImu), 27);
+        assert_eq!(id(ImuSource::ScaledImu), 26);
+        assert_eq!(id(ImuSource::ScaledImu2), 116);
+        assert_eq!(id(ImuSource::ScaledImu3), 129);
+        assert_eq!(id(ImuSource::HighresImu), 105);
+        assert_eq!(id(ImuSource::Attitude), 27);
+    }
+
+    #[test]
+    fn gyro_source_is_written_with_underscores_and_read_in_either_form() {
+        let c = parse("[telemetry]\ngyro_source = \"scaled_imu2\"\n").unwrap();
+        assert_eq!(c.telemetry.gyro_source, ImuSource::ScaledImu2);
+        let c = parse("[telemetry]\ngyro_source = \"highres-imu\"\n").unwrap();
+        assert_eq!(c.telemetry.gyro_source, ImuSource::HighresImu);
+        let text = toml::to_string(&Config::default()).unwrap();
+        assert!(text.contains("gyro_source = \"raw_imu\""), "{text}");
+        assert_eq!(parse(&text).unwrap(), Config::default());
     }
 }

@@ -76,7 +76,7 @@ impl StreamRequester {
     /// configured interval.
     pub fn for_config(t: &TelemetryConfig) -> StreamRequester {
         let mut ids = vec![ATTITUDE_DATA::ID, SERVO_OUTPUT_RAW_DATA::ID];
-        let imu = t.gyro_source.imu_message_id();
+        let imu = t.imu_message_id();
         if !ids.contains(&imu) {
             ids.push(imu);
         }
@@ -341,7 +341,7 @@ mod tests {
     #[test]
     fn attitude_as_gyro_source_still_requests_the_imu_for_accelerations() {
         let t = TelemetryConfig {
-            gyro_source: crate::config::GyroSource::Attitude,
+            gyro_source: crate::config::ImuSource::Attitude,
             rate_hz: 50.0,
             ..TelemetryConfig::default()
         };
