@@ -32,6 +32,10 @@ pub enum State {
     /// Telemetry stopped or the link is down; `reason` says which
     /// (e.g. "no RAW_IMU", "link down").
     Stale { reason: String },
+    /// The vehicle is disarmed: nothing to diagnose (a parked vehicle's
+    /// sensors are not what the model learned). Set by the daemon's wiring
+    /// from the autopilot's HEARTBEAT; the Decider itself never enters it.
+    Idle,
 }
 
 impl State {
@@ -42,6 +46,7 @@ impl State {
             State::Healthy => 1,
             State::Fault { .. } => 2,
             State::Stale { .. } => 3,
+            State::Idle => 4,
         }
     }
 
@@ -51,6 +56,7 @@ impl State {
             State::Healthy => "healthy",
             State::Fault { .. } => "fault",
             State::Stale { .. } => "stale",
+            State::Idle => "idle",
         }
     }
 
@@ -200,7 +206,9 @@ impl Decider {
                         }
                     }
                     // Not a fault: a healthy vote is enough to say so.
-                    State::Warmup { .. } | State::Stale { .. } => self.change(State::Healthy, t_s),
+                    State::Warmup { .. } | State::Stale { .. } | State::Idle => {
+                        self.change(State::Healthy, t_s)
+                    }
                     State::Healthy => None,
                 }
             }

@@ -3,7 +3,8 @@
 //! already shows them).
 //!
 //! - HEARTBEAT (1 Hz): MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID;
-//!   `system_status` STANDBY while warming up or stale, ACTIVE when healthy,
+//!   `system_status` STANDBY while warming up, stale or idle (vehicle
+//!   disarmed), ACTIVE when healthy,
 //!   CRITICAL on a fault.
 //! - STATUSTEXT on every change: `uavdiag: DRIFT roll_rate 97%` (CRITICAL),
 //!   `uavdiag: healthy again` (NOTICE), `uavdiag: telemetry stale (no RAW_IMU)`
@@ -28,7 +29,7 @@ pub const NAME_LEN: usize = 10;
 /// HEARTBEAT `system_status` for a state.
 pub fn system_status(state: &State) -> MavState {
     match state {
-        State::Warmup { .. } | State::Stale { .. } => MavState::MAV_STATE_STANDBY,
+        State::Warmup { .. } | State::Stale { .. } | State::Idle => MavState::MAV_STATE_STANDBY,
         State::Healthy => MavState::MAV_STATE_ACTIVE,
         State::Fault { .. } => MavState::MAV_STATE_CRITICAL,
     }
@@ -80,6 +81,7 @@ pub fn describe(state: &State) -> (MavSeverity, String) {
             MavSeverity::MAV_SEVERITY_WARNING,
             format!("telemetry stale ({reason})"),
         ),
+        State::Idle => (MavSeverity::MAV_SEVERITY_INFO, "disarmed, idle".to_string()),
     }
 }
 
@@ -95,6 +97,7 @@ pub fn change_text(change: &StateChange) -> (MavSeverity, String) {
         (State::Stale { .. }, State::Warmup { .. }) => {
             (MAV_SEVERITY_NOTICE, "telemetry back, warming up".into())
         }
+        (State::Idle, State::Warmup { .. }) => (MAV_SEVERITY_INFO, "armed, warming up".into()),
         (_, to) => describe(to),
     }
 }
@@ -156,8 +159,8 @@ pub fn named_float(name: &str, value: f32, time_boot_ms: u32) -> MavMessage {
 }
 
 /// The periodic diagnosis values:
-/// - `diag_state` INT: 0 warmup, 1 healthy, 2 fault, 3 stale
-/// - `diag_cls` INT: class index (0 healthy .. 5 scale), -1 while warming up or stale
+/// - `diag_state` INT: 0 warmup, 1 healthy, 2 fault, 3 stale, 4 idle (disarmed)
+/// - `diag_cls` INT: class index (0 healthy .. 5 scale), -1 while warming up, stale or idle
 /// - `diag_var` INT: index of the blamed variable in a fault, else -1
 /// - `diag_conf` FLOAT: probability of the reported class (0 when none)
 /// - `diag_fill` FLOAT: window fill, 0..1
@@ -174,7 +177,7 @@ pub fn named_values(status: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage>
                 .map_or(0.0, |i| i.class_probs[FaultClass::Healthy.index()]);
             (FaultClass::Healthy.index() as i32, -1, p)
         }
-        State::Warmup { .. } | State::Stale { .. } => (-1, -1, 0.0),
+        State::Warmup { .. } | State::Stale { .. } | State::Idle => (-1, -1, 0.0),
     };
     let fill = if status.window_len == 0 {
         0.0
@@ -232,6 +235,7 @@ mod tests {
             status(&State::Stale { reason: "x".into() }),
             MavState::MAV_STATE_STANDBY
         );
+        assert_eq!(status(&State::Idle), MavState::MAV_STATE_STANDBY);
         assert_eq!(status(&State::Healthy), MavState::MAV_STATE_ACTIVE);
         assert_eq!(status(&drift()), MavState::MAV_STATE_CRITICAL);
     }
@@ -283,6 +287,14 @@ mod tests {
             )
         );
         assert_eq!(
+            t(State::Healthy, State::Idle),
+            (MAV_SEVERITY_INFO, "uavdiag: disarmed, idle".into())
+        );
+        assert_eq!(
+            t(State::Idle, State::Warmup { fill: 0, len: 100 }),
+            (MAV_SEVERITY_INFO, "uavdiag: armed, warming up".into())
+        );
+        assert_eq!(
             text(&state_statustext(
                 "uavdiag",
                 &State::Warmup { fill: 37, len: 100 }
@@ -293,7 +305,11 @@ mod tests {
 
     #[test]
     fn every_possible_text_fits_in_one_statustext() {
-        let mut states = vec![State::Healthy, State::Warmup { fill: 99, len: 100 }];
+        let mut states = vec![
+            State::Healthy,
+            State::Warmup { fill: 99, len: 100 },
+            State::Idle,
+        ];
         for c in FaultClass::FAULTS {
             for v in Var::ALL {
                 states.push(State::Fault {

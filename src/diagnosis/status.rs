@@ -39,6 +39,10 @@ pub struct Counters {
     pub dropped_outgoing: u64,
     /// Inferences run.
     pub inferences: u64,
+    /// Ticks whose inference was skipped because the previous one was still running.
+    pub inferences_skipped: u64,
+    /// Inferences that failed (the model refused the window or crashed).
+    pub inference_errors: u64,
 }
 
 /// Everything the daemon can tell about itself.
@@ -89,7 +93,8 @@ fn sat(n: u64) -> i32 {
 /// (inference ms, -1 before the first), `st_hz_att`, `st_hz_imu`, `st_hz_pwm`
 /// FLOAT (ATTITUDE, the IMU message, SERVO_OUTPUT_RAW), counters INT
 /// `st_corrupt`, `st_lost`, `st_foreign`, `st_nan`, `st_gaps`, `st_clkrst`,
-/// `st_reconn`, `st_dropped`, `st_infer`, and `st_uptime` INT (s).
+/// `st_reconn`, `st_dropped`, `st_infer`, `st_skipped`, `st_inf_err`, and
+/// `st_uptime` INT (s). `st_state` 4 is idle (vehicle disarmed).
 pub fn status_values(s: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
     let t = time_boot_ms;
     let rate = |id: u32| s.rates.get(&id).copied().unwrap_or(0.0);
@@ -112,6 +117,8 @@ pub fn status_values(s: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
         named_int("st_reconn", sat(c.reconnects), t),
         named_int("st_dropped", sat(c.dropped_outgoing), t),
         named_int("st_infer", sat(c.inferences), t),
+        named_int("st_skipped", sat(c.inferences_skipped), t),
+        named_int("st_inf_err", sat(c.inference_errors), t),
         named_int(
             "st_uptime",
             s.uptime_s.max(0.0).min(i32::MAX as f64) as i32,
@@ -186,6 +193,7 @@ impl StatusReport {
             Some(1) => "healthy",
             Some(2) => "FAULT",
             Some(3) => "stale",
+            Some(4) => "idle (vehicle disarmed)",
             Some(_) => "unknown",
             None => "-",
         };
@@ -224,10 +232,12 @@ impl StatusReport {
             &mut out,
             "inference",
             format!(
-                "last {}, p99 {}, {} runs",
+                "last {}, p99 {}, {} runs, {} skipped (busy), {} failed",
                 ms(float("st_inf_ms")),
                 ms(float("st_inf_p99")),
-                int("st_infer").map_or("-".into(), |n| n.to_string())
+                int("st_infer").map_or("-".into(), |n| n.to_string()),
+                int("st_skipped").map_or("-".into(), |n| n.to_string()),
+                int("st_inf_err").map_or("-".into(), |n| n.to_string())
             ),
         );
         let hz = |k: &str| float(k).map_or("-".into(), |v| format!("{v:.1}"));
@@ -358,6 +368,7 @@ mod tests {
         s.counters.lost_frames = 7;
         s.counters.reconnects = 1;
         s.counters.inferences = 420;
+        s.counters.inferences_skipped = 2;
         s.inference_last_ms = Some(2.5);
         s.inference_p99_ms = Some(4.25);
         s.uptime_s = 3723.4;
@@ -386,7 +397,7 @@ mod tests {
             "uavdiag: LOCK pitch_rate 93% [CRITICAL]",
             "lock on pitch_rate, p = 0.93",
             "100/100 samples",
-            "last 2.50 ms, p99 4.25 ms, 420 runs",
+            "last 2.50 ms, p99 4.25 ms, 420 runs, 2 skipped (busy), 0 failed",
             "ATTITUDE 20.0, IMU 19.5, SERVO_OUTPUT_RAW 10.0",
             "corrupt 3, lost 7",
             "01h 02m 03s",
