@@ -27,6 +27,7 @@ pub mod train;
 // The daemon.
 pub mod config;
 pub mod daemon;
+pub mod diagnose;
 pub mod diagnosis;
 pub mod link;
 

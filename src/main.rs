@@ -29,6 +29,10 @@ enum Command {
     Sim(uavdiag::sim::cli::SimArgs),
     /// Print the association graph (--model: the network's shapes and costs).
     Graph(uavdiag::graph::GraphArgs),
+    /// Run the diagnosis daemon on a MAVLink link until SIGTERM/SIGINT.
+    Run(uavdiag::config::RunArgs),
+    /// Diagnose a log offline (.tlog, .bin, .log): a timeline of diagnoses.
+    Diagnose(uavdiag::diagnose::DiagnoseArgs),
 }
 
 fn main() -> ExitCode {
@@ -40,6 +44,8 @@ fn main() -> ExitCode {
         Command::Inspect(args) => uavdiag::telemetry::inspect::run_cli(args),
         Command::Sim(args) => uavdiag::sim::cli::run_cli(args),
         Command::Graph(args) => uavdiag::graph::run_cli(args),
+        Command::Run(args) => uavdiag::daemon::run_cli(args),
+        Command::Diagnose(args) => uavdiag::diagnose::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

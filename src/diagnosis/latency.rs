@@ -40,12 +40,22 @@ impl LatencyStats {
 
     /// Nearest-rank 99th percentile of the kept samples.
     pub fn p99_ms(&self) -> Option<f32> {
+        self.percentile_ms(0.99)
+    }
+
+    /// Nearest-rank median of the kept samples.
+    pub fn median_ms(&self) -> Option<f32> {
+        self.percentile_ms(0.5)
+    }
+
+    /// Nearest-rank `q` quantile (0 < q ≤ 1) of the kept samples.
+    pub fn percentile_ms(&self, q: f64) -> Option<f32> {
         if self.recent_ms.is_empty() {
             return None;
         }
         let mut v: Vec<f32> = self.recent_ms.iter().copied().collect();
         v.sort_by(f32::total_cmp);
-        let rank = ((0.99 * v.len() as f64).ceil() as usize).clamp(1, v.len());
+        let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
         Some(v[rank - 1])
     }
 
@@ -71,6 +81,7 @@ mod tests {
         }
         assert_eq!(s.last_ms(), Some(100.0));
         assert_eq!(s.p99_ms(), Some(99.0));
+        assert_eq!(s.median_ms(), Some(50.0));
         // 200 more fast samples push the slow ones out.
         for _ in 0..200 {
             s.record(Duration::from_micros(500));

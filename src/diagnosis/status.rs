@@ -58,6 +58,7 @@ pub struct DaemonStatus {
     pub imu_message_id: u32,
     pub counters: Counters,
     pub inference_last_ms: Option<f32>,
+    pub inference_median_ms: Option<f32>,
     pub inference_p99_ms: Option<f32>,
     /// Seconds since the daemon started.
     pub uptime_s: f64,
@@ -77,6 +78,7 @@ impl DaemonStatus {
             imu_message_id,
             counters: Counters::default(),
             inference_last_ms: None,
+            inference_median_ms: None,
             inference_p99_ms: None,
             uptime_s: 0.0,
         }
@@ -89,8 +91,8 @@ fn sat(n: u64) -> i32 {
 
 /// The `st_*` values, in this order (`st_uptime` last):
 /// `st_state` INT (0 warmup, 1 healthy, 2 fault, 3 stale), `st_fill` and
-/// `st_len` INT (window samples), `st_inf_ms` and `st_inf_p99` FLOAT
-/// (inference ms, -1 before the first), `st_hz_att`, `st_hz_imu`, `st_hz_pwm`
+/// `st_len` INT (window samples), `st_inf_ms`, `st_inf_med` and `st_inf_p99`
+/// FLOAT (last, median and p99 inference ms, -1 before the first), `st_hz_att`, `st_hz_imu`, `st_hz_pwm`
 /// FLOAT (ATTITUDE, the IMU message, SERVO_OUTPUT_RAW), counters INT
 /// `st_corrupt`, `st_lost`, `st_foreign`, `st_nan`, `st_gaps`, `st_clkrst`,
 /// `st_reconn`, `st_dropped`, `st_infer`, `st_skipped`, `st_inf_err`, and
@@ -104,6 +106,7 @@ pub fn status_values(s: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
         named_int("st_fill", sat(s.window_fill as u64), t),
         named_int("st_len", sat(s.window_len as u64), t),
         named_float("st_inf_ms", s.inference_last_ms.unwrap_or(-1.0), t),
+        named_float("st_inf_med", s.inference_median_ms.unwrap_or(-1.0), t),
         named_float("st_inf_p99", s.inference_p99_ms.unwrap_or(-1.0), t),
         named_float("st_hz_att", rate(ATTITUDE_DATA::ID), t),
         named_float("st_hz_imu", rate(s.imu_message_id), t),
@@ -232,8 +235,9 @@ impl StatusReport {
             &mut out,
             "inference",
             format!(
-                "last {}, p99 {}, {} runs, {} skipped (busy), {} failed",
+                "last {}, median {}, p99 {}, {} runs, {} skipped (busy), {} failed",
                 ms(float("st_inf_ms")),
+                ms(float("st_inf_med")),
                 ms(float("st_inf_p99")),
                 int("st_infer").map_or("-".into(), |n| n.to_string()),
                 int("st_skipped").map_or("-".into(), |n| n.to_string()),
@@ -370,6 +374,7 @@ mod tests {
         s.counters.inferences = 420;
         s.counters.inferences_skipped = 2;
         s.inference_last_ms = Some(2.5);
+        s.inference_median_ms = Some(2.0);
         s.inference_p99_ms = Some(4.25);
         s.uptime_s = 3723.4;
 
@@ -397,7 +402,7 @@ mod tests {
             "uavdiag: LOCK pitch_rate 93% [CRITICAL]",
             "lock on pitch_rate, p = 0.93",
             "100/100 samples",
-            "last 2.50 ms, p99 4.25 ms, 420 runs, 2 skipped (busy), 0 failed",
+            "last 2.50 ms, median 2.00 ms, p99 4.25 ms, 420 runs, 2 skipped (busy), 0 failed",
             "ATTITUDE 20.0, IMU 19.5, SERVO_OUTPUT_RAW 10.0",
             "corrupt 3, lost 7",
             "01h 02m 03s",

@@ -1,0 +1,91 @@
+//! The daemon: the wiring of the pipeline, one direction only.
+//!
+//! ```text
+//!  link ──► (autopilot only) ──► Pipeline (extract + resample) ──► Diagnostician
+//!   │                              ticks on the vehicle clock        window, Decider,
+//!   │                                                                disarmed / stale
+//!   │                                                  full window ─►   │
+//!   │                               inference thread (Engine) ◄─────────┘
+//!   │                                        └─ result ─► Diagnostician ─► state change
+//!   │                                                                         │
+//!   ├─ every non-own message ─► health responder ─► replies ─┐                ▼
+//!   └─ autopilot HEARTBEAT ─► armed? stream requests    link ◄── STATUSTEXT, HEARTBEAT 1 Hz,
+//!                                                              NAMED_VALUE at their rate
+//! ```
+//!
+//! The async task only moves values between the parts ([`service`]); every
+//! decision is in a plain type a unit test drives ([`Diagnostician`],
+//! `diagnosis::*`), and the model runs on its own thread ([`worker`]) so a
+//! slow step never stalls the link. The same [`Diagnostician`] runs offline
+//! in `uavdiag diagnose`.
+
+pub mod diagnostician;
+pub mod engine;
+mod service;
+pub mod worker;
+
+use std::future::Future;
+
+use anyhow::Context;
+use tracing::info;
+
+use crate::config::{Config, RunArgs};
+use crate::link::Link;
+
+pub use diagnostician::{heartbeat_armed, Diagnostician, InferRequest, TickStep};
+pub use engine::{Engine, EngineError, EngineInput};
+
+/// Run the daemon until `shutdown` resolves (SIGTERM/SIGINT in `uavdiag run`).
+pub async fn run(
+    cfg: crate::config::Config,
+    shutdown: impl std::future::Future<Output = ()> + Send,
+) -> anyhow::Result<()> {
+    cfg.validate()?;
+    let threads = engine::set_inference_threads(cfg.model.threads);
+    let engine = Engine::for_config(&cfg)?;
+    info!(
+        "model {} ({}, {} samples at {} Hz), {threads} inference thread(s)",
+        cfg.model.path.display(),
+        engine.name(),
+        engine.window(),
+        engine.rate_hz()
+    );
+    let worker = worker::InferenceWorker::start(engine).context("starting the inference thread")?;
+    let link = Link::open(&cfg.link)?;
+    info!(
+        "uavdiag on {} as component {}, system id {}",
+        cfg.link.url, cfg.link.component_id, cfg.link.system_id
+    );
+    let daemon = service::Daemon::new(cfg, link.sender(), worker)?;
+    daemon.serve(link, shutdown).await
+}
+
+/// `uavdiag run`: the configuration, a runtime, and [`run`] until SIGTERM or
+/// SIGINT.
+pub fn run_cli(args: RunArgs) -> anyhow::Result<()> {
+    let cfg: Config = args.resolve()?;
+    // Before any thread exists: candle reads it when its pool starts.
+    engine::set_inference_threads(cfg.model.threads);
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    rt.block_on(async move {
+        let shutdown = shutdown_signal()?;
+        run(cfg, shutdown).await
+    })
+}
+
+/// Resolves on the first SIGTERM or SIGINT.
+fn shutdown_signal() -> anyhow::Result<impl Future<Output = ()> + Send> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
+    let mut int = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
+    Ok(async move {
+        tokio::select! {
+            _ = term.recv() => info!("SIGTERM: stopping"),
+            _ = int.recv() => info!("SIGINT: stopping"),
+        }
+    })
+}

@@ -1,0 +1,347 @@
+//! The daemon's event loop: link events, finished inferences and timers in;
+//! messages out. It decides nothing itself — it hands each value to the part
+//! that does and sends what comes back.
+
+use std::time::Duration;
+
+use mavlink::dialects::ardupilotmega::{
+    MavMessage, MavSeverity, ATTITUDE_DATA, SERVO_OUTPUT_RAW_DATA,
+};
+use mavlink::{MavHeader, Message, MessageData};
+use tokio::time::{Instant, Interval, MissedTickBehavior};
+use tracing::{debug, info, warn};
+
+use super::diagnostician::{heartbeat_armed, Diagnostician};
+use super::worker::{Finished, InferenceWorker};
+use crate::config::Config;
+use crate::diagnosis::decide::StateChange;
+use crate::diagnosis::health::{CommandView, Responder};
+use crate::diagnosis::host::HostMonitor;
+use crate::diagnosis::latency::LatencyStats;
+use crate::diagnosis::rates::RateMeter;
+use crate::diagnosis::report;
+use crate::diagnosis::requests::StreamRequester;
+use crate::diagnosis::stale::Watchdog;
+use crate::diagnosis::status::DaemonStatus;
+use crate::link::{Link, LinkEvent, LinkSender, LinkStats, Origin};
+use crate::telemetry::extract::ExtractConfig;
+use crate::telemetry::pipeline::Pipeline;
+use crate::telemetry::resample::{ResampleConfig, Tick};
+use crate::telemetry::window::WINDOW_LEN;
+
+/// The watchdog's pseudo-stream for ticks: telemetry that arrives but makes
+/// no tick (a frozen clock) is stale too. No MAVLink id is this large.
+const TICKS: (u32, &str) = (u32::MAX, "ticks");
+/// Period of the stale check, stream requests and status refresh.
+const HOUSEKEEPING: Duration = Duration::from_millis(100);
+/// Received rates are counted over this many seconds.
+const RATE_WINDOW_S: f64 = 5.0;
+/// Inference errors are logged the first time and then once per this many.
+const LOG_EVERY_ERRORS: u64 = 1000;
+
+pub(super) struct Daemon {
+    cfg: Config,
+    started: Instant,
+    out: LinkSender,
+    worker: InferenceWorker,
+    pipeline: Pipeline,
+    diag: Diagnostician,
+    watchdog: Watchdog,
+    requester: Option<StreamRequester>,
+    rates: RateMeter,
+    latency: LatencyStats,
+    responder: Responder,
+    status: DaemonStatus,
+    link_stats: LinkStats,
+    link_down: bool,
+}
+
+/// Waits for the next tick of an optional interval (forever without one).
+async fn tick_of(interval: &mut Option<Interval>) {
+    match interval {
+        Some(i) => {
+            i.tick().await;
+        }
+        None => std::future::pending().await,
+    }
+}
+
+fn every(period_s: f64) -> Interval {
+    let mut i = tokio::time::interval(Duration::from_secs_f64(period_s));
+    i.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    i
+}
+
+impl Daemon {
+    pub(super) fn new(
+        cfg: Config,
+        out: LinkSender,
+        worker: InferenceWorker,
+    ) -> anyhow::Result<Daemon> {
+        let t = &cfg.telemetry;
+        let extract = ExtractConfig {
+            gyro_source: t.gyro_source,
+            // The link already keeps only the autopilot's system.
+            system_id: None,
+            component_id: Some(cfg.link.autopilot_component),
+        };
+        let resample = ResampleConfig {
+            rate_hz: t.rate_hz,
+            max_gap_s: t.max_gap_s,
+            ..ResampleConfig::default()
+        };
+        let pipeline = Pipeline::new(extract, resample)
+            .map_err(|e| anyhow::anyhow!("telemetry.rate_hz / telemetry.max_gap_s: {e}"))?;
+        let needed = [
+            (ATTITUDE_DATA::ID, "ATTITUDE"),
+            (SERVO_OUTPUT_RAW_DATA::ID, "SERVO_OUTPUT_RAW"),
+            (t.imu_message_id(), t.imu_message_name()),
+            TICKS,
+        ];
+        let started = Instant::now();
+        Ok(Daemon {
+            watchdog: Watchdog::new(cfg.decision.stale_timeout_s, &needed, 0.0),
+            requester: t.request_streams.then(|| StreamRequester::for_config(t)),
+            rates: RateMeter::new(RATE_WINDOW_S, 0.0),
+            latency: LatencyStats::default(),
+            responder: Responder::new(&cfg.report.statustext_prefix, HostMonitor::new()),
+            status: DaemonStatus::new(WINDOW_LEN, t.imu_message_id()),
+            diag: Diagnostician::new(WINDOW_LEN, cfg.decision.clone()),
+            link_stats: LinkStats::default(),
+            link_down: false,
+            pipeline,
+            started,
+            out,
+            worker,
+            cfg,
+        })
+    }
+
+    /// Seconds since start: the clock of the watchdog, rates and requests.
+    fn now_s(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    /// Our uptime in ms, for the `time_boot_ms` of what we send.
+    fn time_boot_ms(&self) -> u32 {
+        u32::try_from(self.started.elapsed().as_millis()).unwrap_or(u32::MAX)
+    }
+
+    fn send(&self, msg: MavMessage) {
+        // A message that cannot go out is counted by the link; periodic ones
+        // make up for it.
+        self.out.send(msg);
+    }
+
+    pub(super) async fn serve(
+        mut self,
+        mut link: Link,
+        shutdown: impl std::future::Future<Output = ()> + Send,
+    ) -> anyhow::Result<()> {
+        tokio::pin!(shutdown);
+        let mut heartbeat = every(1.0 / self.cfg.report.heartbeat_hz);
+        let hz = self.cfg.report.named_value_hz;
+        let mut named = (hz > 0.0).then(|| every(1.0 / hz));
+        let mut housekeeping = every(HOUSEKEEPING.as_secs_f64());
+        let result = loop {
+            tokio::select! {
+                () = &mut shutdown => break Ok(()),
+                ev = link.recv() => match ev {
+                    Some(ev) => {
+                        self.link_stats = link.stats();
+                        self.on_event(ev);
+                    }
+                    None => break Err(anyhow::anyhow!("the link task ended unexpectedly")),
+                },
+                done = self.worker.recv() => match done {
+                    Some(f) => self.on_finished(f),
+                    None => break Err(anyhow::anyhow!("the inference thread ended unexpectedly")),
+                },
+                _ = heartbeat.tick() => self.send(report::heartbeat(self.diag.state())),
+                _ = tick_of(&mut named) => {
+                    self.refresh_status();
+                    for m in report::named_values(&self.status, self.time_boot_ms()) {
+                        self.send(m);
+                    }
+                }
+                _ = housekeeping.tick() => {
+                    self.link_stats = link.stats();
+                    self.housekeeping();
+                }
+            }
+        };
+        info!("stopping");
+        self.send(report::statustext(
+            &self.cfg.report.statustext_prefix,
+            MavSeverity::MAV_SEVERITY_NOTICE,
+            "stopping",
+        ));
+        link.close().await;
+        let worker = self.worker;
+        // Joining waits for an inference in progress: not on the executor.
+        let _ = tokio::task::spawn_blocking(move || worker.stop()).await;
+        result
+    }
+
+    fn on_event(&mut self, ev: LinkEvent) {
+        let now = self.now_s();
+        match ev {
+            LinkEvent::Connected => {
+                self.link_down = false;
+                if let Some(r) = &mut self.requester {
+                    r.restart();
+                }
+            }
+            LinkEvent::Disconnected { reason } => {
+                info!("link down: {reason}");
+                self.link_down = true;
+                self.check_stale(now);
+            }
+            LinkEvent::AutopilotFound {
+                system_id,
+                component_id,
+            } => info!("diagnosing system {system_id}, component {component_id}"),
+            LinkEvent::Message {
+                header,
+                message,
+                origin,
+            } => {
+                if origin == Origin::Autopilot {
+                    self.on_autopilot(&header, &message, now);
+                }
+                // Own echoes never arrive here (the link drops them).
+                self.answer(&message);
+            }
+        }
+    }
+
+    fn on_autopilot(&mut self, header: &MavHeader, msg: &MavMessage, now: f64) {
+        let id = msg.message_id();
+        self.rates.seen(id, now);
+        self.watchdog.seen(id, now);
+        if let Some(r) = &mut self.requester {
+            if r.observe(header, msg, now) {
+                info!("the autopilot rebooted: asking for the streams again");
+            }
+        }
+        if let MavMessage::HEARTBEAT(hb) = msg {
+            let change = self.diag.set_armed(heartbeat_armed(hb));
+            self.announce(change);
+        }
+        self.pipeline.push(header, msg);
+        while let Some(tick) = self.pipeline.poll() {
+            self.on_tick(&tick, now);
+        }
+    }
+
+    fn on_tick(&mut self, tick: &Tick, now: f64) {
+        self.watchdog.seen(TICKS.0, now);
+        let step = self.diag.tick(tick);
+        self.announce(step.change);
+        if let Some(request) = step.infer {
+            if !self.worker.try_submit(request, self.diag.window()) {
+                self.status.counters.inferences_skipped += 1;
+            }
+        }
+    }
+
+    fn on_finished(&mut self, f: Finished) {
+        self.latency.record(f.elapsed);
+        match f.result {
+            Ok(inf) => {
+                self.status.counters.inferences += 1;
+                self.status.last_inference = Some(inf);
+                let change = self.diag.inference(&f.request, &inf);
+                self.announce(change);
+            }
+            Err(e) => {
+                let n = &mut self.status.counters.inference_errors;
+                *n += 1;
+                if *n % LOG_EVERY_ERRORS == 1 {
+                    warn!("inference failed ({n} so far): {e}");
+                }
+            }
+        }
+    }
+
+    /// Replies to a command addressed to us (health on request).
+    fn answer(&mut self, msg: &MavMessage) {
+        if CommandView::of(msg).is_none() {
+            return;
+        }
+        let Some(us) = self.out.our_ids() else {
+            return;
+        };
+        self.refresh_status();
+        let ms = self.time_boot_ms();
+        let replies = self.responder.handle(msg, us, &self.status, ms);
+        for m in replies {
+            self.send(m);
+        }
+    }
+
+    fn housekeeping(&mut self) {
+        let now = self.now_s();
+        self.check_stale(now);
+        if let Some(r) = &mut self.requester {
+            if let Some(m) = r.poll(now) {
+                debug!("asking the autopilot: {m:?}");
+                self.out.send(m);
+            }
+        }
+        self.refresh_status();
+    }
+
+    fn check_stale(&mut self, now: f64) {
+        let reason = if self.link_down {
+            Some("link down".to_string())
+        } else {
+            self.watchdog.check(now)
+        };
+        let change = self.diag.set_stale(reason);
+        self.announce(change);
+    }
+
+    /// Tells a change of diagnosis: log and STATUSTEXT.
+    fn announce(&mut self, change: Option<StateChange>) {
+        let Some(change) = change else { return };
+        let (_, text) = report::change_text(&change);
+        info!(
+            "{} -> {} at vehicle time {:.2} s: {text}",
+            change.from.name(),
+            change.to.name(),
+            change.t_s
+        );
+        self.send(report::change_statustext(
+            &self.cfg.report.statustext_prefix,
+            &change,
+        ));
+        self.status.state = change.to;
+    }
+
+    /// Brings the status up to date (cheap: counters and a few copies).
+    fn refresh_status(&mut self) {
+        let now = self.now_s();
+        let s = &mut self.status;
+        s.state = self.diag.state().clone();
+        s.window_fill = self.diag.window().fill();
+        s.window_len = self.diag.window().capacity();
+        s.rates = self.rates.rates(now);
+        let l = &self.link_stats;
+        let x = self.pipeline.extractor().stats();
+        let r = self.pipeline.resampler().stats();
+        let c = &mut s.counters;
+        c.corrupt_frames = l.corrupt_frames;
+        c.lost_frames = l.lost_frames;
+        c.foreign_messages = l.foreign_messages;
+        c.reconnects = l.reconnects;
+        c.dropped_outgoing = l.dropped_outgoing();
+        c.nan_rejected = x.non_finite.values().sum::<u64>() + r.non_finite;
+        c.gaps = r.gaps;
+        c.clock_resets = r.clock_resets();
+        s.inference_last_ms = self.latency.last_ms();
+        s.inference_median_ms = self.latency.median_ms();
+        s.inference_p99_ms = self.latency.p99_ms();
+        s.uptime_s = now;
+    }
+}
