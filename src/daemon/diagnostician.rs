@@ -130,6 +130,11 @@ impl Diagnostician {
         self.armed
     }
 
+    /// Why the diagnosis is stale, if it is.
+    pub fn stale_reason(&self) -> Option<&str> {
+        self.stale.as_deref()
+    }
+
     pub fn stats(&self) -> &DiagnosticianStats {
         &self.stats
     }

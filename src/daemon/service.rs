@@ -36,6 +36,8 @@ const TICKS: (u32, &str) = (u32::MAX, "ticks");
 const HOUSEKEEPING: Duration = Duration::from_millis(100);
 /// Received rates are counted over this many seconds.
 const RATE_WINDOW_S: f64 = 5.0;
+/// The stale reason while the link is down.
+const LINK_DOWN: &str = "link down";
 /// Inference errors are logged the first time and then once per this many.
 const LOG_EVERY_ERRORS: u64 = 1000;
 
@@ -195,6 +197,9 @@ impl Daemon {
             LinkEvent::Disconnected { reason } => {
                 info!("link down: {reason}");
                 self.link_down = true;
+                // Forget every arrival: after reconnecting, the diagnosis is
+                // stale until telemetry really flows again.
+                self.watchdog.restart(f64::NEG_INFINITY);
                 self.check_stale(now);
             }
             LinkEvent::AutopilotFound {
@@ -292,11 +297,20 @@ impl Daemon {
         self.refresh_status();
     }
 
+    /// STALE while the link is down or a needed stream (or the ticks) is
+    /// late. While stale, the first reason stands until everything is back
+    /// (one STATUSTEXT for an outage, not one per stream as they return),
+    /// except that "link down" gives way to what is missing once it is up.
     fn check_stale(&mut self, now: f64) {
         let reason = if self.link_down {
-            Some("link down".to_string())
+            Some(LINK_DOWN.to_string())
         } else {
-            self.watchdog.check(now)
+            self.watchdog
+                .check(now)
+                .map(|late| match self.diag.stale_reason() {
+                    Some(current) if current != LINK_DOWN => current.to_string(),
+                    _ => late,
+                })
         };
         let change = self.diag.set_stale(reason);
         self.announce(change);
