@@ -6,6 +6,7 @@
 
 mod e2e_common;
 
+use std::cell::Cell;
 use std::time::Duration;
 
 use e2e_common::*;
@@ -131,8 +132,9 @@ async fn floods_corrupt_frames_nan_foreign_traffic_and_a_reboot_are_counted_and_
     };
     let flight = hover(22, 16.0, flood);
     let vehicle = Vehicle::new(port).await;
-    let (mut bad_crc, mut undecodable, mut foreign, mut nan) = (0u64, 0u64, 0u64, 0u64);
-    let counts = std::cell::RefCell::new((&mut bad_crc, &mut undecodable, &mut foreign, &mut nan));
+    let (bad_crc, undecodable, foreign, nan) =
+        (Cell::new(0u64), Cell::new(0), Cell::new(0), Cell::new(0));
+    let bump = |c: &Cell<u64>, n: u64| c.set(c.get() + n);
     let speed = 2.0;
     // The daemon knows the autopilot from its first HEARTBEAT on: the junk
     // starts after it, so that every piece is counted as what it is.
@@ -144,22 +146,21 @@ async fn floods_corrupt_frames_nan_foreign_traffic_and_a_reboot_are_counted_and_
     vehicle
         .fly_with(&flight.messages, speed, None, |i, t| {
             let v = &vehicle;
-            let counts = &counts;
+            let (bad_crc, undecodable, foreign, nan) = (&bad_crc, &undecodable, &foreign, &nan);
             async move {
                 if t < known_from {
                     return;
                 }
-                let mut c = counts.borrow_mut();
                 if i % 50 == 10 {
                     // A frame damaged in transit: its sequence number is lost.
                     let mut f = encode(ap_header(v.next_seq()), &attitude_at(t, 0.0));
                     f[12] ^= 0x55;
                     v.send_raw(&f).await;
-                    *c.0 += 1;
+                    bump(bad_crc, 1);
                 }
                 if i % 50 == 20 {
                     v.send_raw(&undecodable_heartbeat(v.next_seq())).await;
-                    *c.1 += 1;
+                    bump(undecodable, 1);
                 }
                 if i % 50 == 30 {
                     // Another vehicle and a ground station on the same link.
@@ -176,16 +177,17 @@ async fn floods_corrupt_frames_nan_foreign_traffic_and_a_reboot_are_counted_and_
                     };
                     v.send_as(gcs, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()))
                         .await;
-                    *c.2 += 2;
+                    bump(foreign, 2);
                 }
                 if i % 200 == 40 {
                     v.send(&attitude_at(t, f32::NAN)).await;
-                    *c.3 += 1;
+                    bump(nan, 1);
                 }
             }
         })
         .await;
-    drop(counts);
+    let (bad_crc, undecodable, foreign, nan) =
+        (bad_crc.get(), undecodable.get(), foreign.get(), nan.get());
     // (The status replies carry a STATUSTEXT of the state: count before them.)
     let flood_texts = vehicle.statustexts();
     let mid = vehicle.query_status().await;
