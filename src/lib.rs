@@ -31,6 +31,7 @@ pub mod train_cli;
 // The daemon.
 pub mod config;
 pub mod daemon;
+pub mod diagnose;
 pub mod diagnosis;
 pub mod link;
 

@@ -35,6 +35,10 @@ enum Command {
     Train(uavdiag::train_cli::TrainArgs),
     /// Evaluate a model on flights it never saw.
     Eval(uavdiag::train_cli::EvalArgs),
+    /// Run the diagnosis daemon on a MAVLink link until SIGTERM/SIGINT.
+    Run(uavdiag::config::RunArgs),
+    /// Diagnose a log offline (.tlog, .bin, .log): a timeline of diagnoses.
+    Diagnose(uavdiag::diagnose::DiagnoseArgs),
 }
 
 fn main() -> ExitCode {
@@ -50,6 +54,8 @@ fn main() -> ExitCode {
         Command::Dataset(args) => uavdiag::train_cli::run_dataset(args),
         Command::Train(args) => uavdiag::train_cli::run_train(args),
         Command::Eval(args) => uavdiag::train_cli::run_eval(args),
+        Command::Run(args) => uavdiag::daemon::run_cli(args),
+        Command::Diagnose(args) => uavdiag::diagnose::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
