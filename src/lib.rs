@@ -19,6 +19,7 @@ pub mod model;
 pub mod faults;
 pub mod sim;
 pub mod telemetry;
+pub mod vehicle;
 
 // Training and evaluation.
 pub mod dataset;

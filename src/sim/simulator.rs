@@ -192,6 +192,11 @@ impl Simulator {
         self.boot_offset_s
     }
 
+    /// Unix time (µs) of vehicle-clock zero, as SYSTEM_TIME tells.
+    pub fn unix_at_boot_us(&self) -> u64 {
+        self.unix_at_boot_us
+    }
+
     /// Seconds since the start of the simulation.
     pub fn flight_time_s(&self) -> f64 {
         self.steps as f64 * self.dt

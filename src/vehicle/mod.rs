@@ -1,0 +1,24 @@
+//! Without hardware: a simulated MAVLink vehicle, .tlog replay with fault
+//! injection, and the one-command demo that puts the vehicle and the daemon
+//! together on loopback.
+//!
+//! - [`sim_vehicle`]: `uavdiag sim --to CONN`, the simulator as a live
+//!   ArduCopter ([`streams`] what it sends, [`commands`] what it answers).
+//! - [`replay`]: `uavdiag replay FILE.tlog --to CONN`, a log re-sent with its
+//!   original timing, byte for byte unless a fault rewrites a record.
+//! - [`field_faults`]: the paper's faults on the MAVLink fields that carry a
+//!   variable, in SI units, re-encoded in the message's units;
+//!   [`healthy_std`] the std(x) they scale with.
+//! - [`demo`]: `uavdiag demo`, vehicle and daemon in one process, faults
+//!   injected one after another, the daemon's STATUSTEXT printed live and
+//!   scored ([`demo_score`]).
+//! - [`link`]: the vehicle's end of a connection; [`pacer`]: vehicle time
+//!   against wall-clock time.
+
+pub mod commands;
+pub mod field_faults;
+pub mod healthy_std;
+pub mod link;
+pub mod pacer;
+pub mod sim_vehicle;
+pub mod streams;
