@@ -27,6 +27,8 @@ enum Command {
     Inspect(uavdiag::telemetry::inspect::InspectArgs),
     /// Fly a simulated quadrotor and report (or record) its telemetry.
     Sim(uavdiag::sim::cli::SimArgs),
+    /// Re-send a recorded .tlog with its original timing, optionally faulted.
+    Replay(uavdiag::vehicle::replay::ReplayArgs),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +39,7 @@ fn main() -> ExitCode {
         Command::Status(args) => uavdiag::diagnosis::client::run_cli(args),
         Command::Inspect(args) => uavdiag::telemetry::inspect::run_cli(args),
         Command::Sim(args) => uavdiag::sim::cli::run_cli(args),
+        Command::Replay(args) => uavdiag::vehicle::replay::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -27,8 +27,10 @@ pub struct SimArgs {
     #[arg(long)]
     pub no_landing: bool,
     /// Write the messages to this .tlog.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "to")]
     pub tlog: Option<PathBuf>,
+    #[command(flatten)]
+    pub live: crate::vehicle::sim_cli::LiveArgs,
 }
 
 impl clap::ValueEnum for Profile {
@@ -62,6 +64,9 @@ pub fn run_cli(args: SimArgs) -> anyhow::Result<()> {
         truth_every: 0,
         ..Default::default()
     };
+    if args.live.to.is_some() {
+        return crate::vehicle::sim_cli::run_cli(cfg, args.live);
+    }
     let started = std::time::Instant::now();
     let flight = fly(cfg)?;
     let elapsed = started.elapsed();

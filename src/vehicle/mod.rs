@@ -16,9 +16,12 @@
 //!   against wall-clock time.
 
 pub mod commands;
+pub mod demo_score;
 pub mod field_faults;
 pub mod healthy_std;
 pub mod link;
 pub mod pacer;
+pub mod replay;
+pub mod sim_cli;
 pub mod sim_vehicle;
 pub mod streams;

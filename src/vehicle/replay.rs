@@ -1,0 +1,335 @@
+//! `uavdiag replay FILE.tlog --to CONN`: a recorded flight re-sent with its
+//! original timing (the .tlog's receive stamps, read by
+//! [`TlogReader`]; the mavlink crate's `file:` connection would drop them),
+//! at any speed, once or in a loop, all of it or a stretch.
+//!
+//! Records go out as their original bytes, so an unfaulted replay is
+//! byte-exact; a record whose fields an active `--fault` rewrote is
+//! re-encoded with its original header and MAVLink version. Corrupted
+//! stretches of the log are skipped and counted. A recording cannot answer
+//! commands: what the receiver sends is heard and ignored.
+//!
+//! Times (`--from`, `--until`, fault onsets) are seconds from the log's first
+//! good record.
+
+use std::collections::BTreeMap;
+use std::future::Future;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use mavlink::Message;
+
+use super::field_faults::{self, FieldFaults};
+use super::healthy_std;
+use super::link::{VehicleLink, VehicleLinkStats};
+use super::pacer::Pacer;
+use crate::faults::FaultSpec;
+use crate::telemetry::tlog::{TlogItem, TlogReader, TlogStats};
+
+#[derive(Debug, Clone)]
+pub struct ReplayConfig {
+    pub path: PathBuf,
+    /// 1 = original timing, 10 = ten times faster, 0 = as fast as possible.
+    pub speed: f64,
+    /// Start again at the end, until stopped.
+    pub looped: bool,
+    /// Seconds from the log's start.
+    pub from_s: Option<f64>,
+    pub until_s: Option<f64>,
+    /// Onsets in seconds from the log's start.
+    pub faults: Vec<FaultSpec>,
+    /// The receiver's tick (Hz), which a drift's "per tick" refers to.
+    pub tick_hz: f64,
+}
+
+impl ReplayConfig {
+    pub fn new(path: impl Into<PathBuf>) -> ReplayConfig {
+        ReplayConfig {
+            path: path.into(),
+            speed: 1.0,
+            looped: false,
+            from_s: None,
+            until_s: None,
+            faults: Vec::new(),
+            tick_hz: 10.0,
+        }
+    }
+
+    fn validate(&self) -> anyhow::Result<()> {
+        field_faults::check_specs(&self.faults)?;
+        let ok = |t: Option<f64>| t.is_none_or(|t| t.is_finite() && t >= 0.0);
+        if !ok(self.from_s) || !ok(self.until_s) {
+            anyhow::bail!("--from/--until must be seconds ≥ 0 from the start of the log");
+        }
+        if let (Some(a), Some(b)) = (self.from_s, self.until_s) {
+            if b <= a {
+                anyhow::bail!("--until {b} must be after --from {a}");
+            }
+        }
+        if !(self.tick_hz.is_finite() && self.tick_hz > 0.0 && self.tick_hz <= 100.0) {
+            anyhow::bail!("--tick-hz {}: must be in (0, 100]", self.tick_hz);
+        }
+        Ok(())
+    }
+}
+
+/// What a replay did.
+#[derive(Debug, Clone, Default)]
+pub struct ReplaySummary {
+    /// Records sent, in all passes, and by message type.
+    pub sent: u64,
+    pub by_type: BTreeMap<String, u64>,
+    /// Records an active fault rewrote (re-encoded).
+    pub faulted: u64,
+    /// Records before `--from`, read and not sent (reading stops at `--until`).
+    pub before_from: u64,
+    /// The reader's counts of the last pass (corrupt stretches skipped).
+    pub log: TlogStats,
+    /// Completed passes over the log.
+    pub passes: u32,
+    /// Log seconds replayed (one pass), wall-clock seconds taken (all).
+    pub span_s: f64,
+    pub wall_s: f64,
+    /// Messages the receiver sent us (ignored).
+    pub heard: u64,
+    pub link: VehicleLinkStats,
+    pub interrupted: bool,
+}
+
+enum Pass {
+    Done,
+    Stopped,
+}
+
+/// Replays `cfg.path` on `link` until its end (or, looped, until `shutdown`).
+pub async fn replay(
+    cfg: ReplayConfig,
+    mut link: VehicleLink,
+    shutdown: impl Future<Output = ()>,
+) -> anyhow::Result<ReplaySummary> {
+    cfg.validate()?;
+    // Fail on a missing file before waiting for a peer.
+    std::fs::metadata(&cfg.path).with_context(|| format!("{}", cfg.path.display()))?;
+    let std = if field_faults::needs_std(&cfg.faults) {
+        Some(healthy_std::of_log(&cfg.path, cfg.tick_hz)?)
+    } else {
+        None
+    };
+    let faults = FieldFaults::new(&cfg.faults, std.as_ref(), cfg.tick_hz)?;
+    let mut summary = ReplaySummary::default();
+    tokio::pin!(shutdown);
+    tokio::select! {
+        r = link.wait_up() => r?,
+        _ = &mut shutdown => {
+            summary.interrupted = true;
+            summary.link = link.close().await;
+            return Ok(summary);
+        }
+    }
+    let wall0 = std::time::Instant::now();
+    loop {
+        let mut pass_faults = faults.clone();
+        let outcome = one_pass(
+            &cfg,
+            &mut link,
+            &mut pass_faults,
+            &mut summary,
+            &mut shutdown,
+        )
+        .await?;
+        match outcome {
+            Pass::Stopped => {
+                summary.interrupted = true;
+                break;
+            }
+            Pass::Done => summary.passes += 1,
+        }
+        if !cfg.looped || summary.sent == 0 {
+            break;
+        }
+    }
+    summary.wall_s = wall0.elapsed().as_secs_f64();
+    summary.link = link.close().await;
+    Ok(summary)
+}
+
+async fn one_pass<S: Future<Output = ()> + Unpin>(
+    cfg: &ReplayConfig,
+    link: &mut VehicleLink,
+    faults: &mut FieldFaults,
+    summary: &mut ReplaySummary,
+    shutdown: &mut S,
+) -> anyhow::Result<Pass> {
+    let open_err = |e| anyhow::anyhow!("{}: {e}", cfg.path.display());
+    let mut reader = TlogReader::open(&cfg.path).map_err(open_err)?;
+    let tx = link.sender();
+    let from = cfg.from_s.unwrap_or(0.0);
+    let until = cfg.until_s.unwrap_or(f64::INFINITY);
+    let mut pacer = Pacer::new(cfg.speed, from)?;
+    let mut t0_us: Option<u64> = None;
+    let mut last_rel = from;
+    let mut started = false;
+    let mut packet = Vec::with_capacity(280);
+    let mut span = 0.0f64;
+    for item in reader.by_ref() {
+        let record = match item.with_context(|| format!("reading {}", cfg.path.display()))? {
+            TlogItem::Record(r) => r,
+            TlogItem::Corrupt { .. } => continue,
+        };
+        let t0 = *t0_us.get_or_insert(record.unix_us);
+        let rel = record.unix_us.saturating_sub(t0) as f64 * 1e-6;
+        if rel < from {
+            summary.before_from += 1;
+            continue;
+        }
+        if rel >= until {
+            // The rest is later still (give or take reordering): stop reading.
+            break;
+        }
+        if !started {
+            // The clock starts at the first record sent.
+            pacer.rebase(from);
+            started = true;
+        }
+        // Stamps that go back are sent at once, never waited for.
+        last_rel = last_rel.max(rel);
+        span = span.max(rel - from);
+        let deadline = pacer.deadline(last_rel);
+        if deadline > tokio::time::Instant::now() {
+            let sleep = tokio::time::sleep_until(deadline);
+            tokio::pin!(sleep);
+            loop {
+                tokio::select! {
+                    biased;
+                    _ = &mut *shutdown => return Ok(Pass::Stopped),
+                    m = link.recv() => {
+                        if m.is_some() {
+                            summary.heard += 1;
+                        } else {
+                            (&mut sleep).await;
+                            break;
+                        }
+                    }
+                    _ = &mut sleep => break,
+                }
+            }
+        }
+        let mut msg = record.message.clone();
+        let bytes = if !faults.is_empty() && faults.apply(rel, &mut msg) {
+            summary.faulted += 1;
+            packet.clear();
+            mavlink::write_versioned_msg(&mut packet, record.version, record.header, &msg)
+                .with_context(|| {
+                    format!(
+                        "re-encoding the faulted {} at offset {}",
+                        msg.message_name(),
+                        record.offset
+                    )
+                })?;
+            packet.clone()
+        } else {
+            record.raw
+        };
+        tx.send(bytes).await?;
+        summary.sent += 1;
+        *summary
+            .by_type
+            .entry(record.message.message_name().to_string())
+            .or_default() += 1;
+    }
+    summary.log = reader.stats().clone();
+    summary.span_s = summary.span_s.max(span);
+    Ok(Pass::Done)
+}
+
+/// `uavdiag replay` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReplayArgs {
+    /// The recorded flight (.tlog: 8-byte big-endian Unix µs + MAVLink packet).
+    pub file: PathBuf,
+    /// Where to send it: udpout:127.0.0.1:14550 (a daemon on udpin),
+    /// tcpin:0.0.0.0:5760 (a daemon with tcpout connects), udpin:, tcpout:,
+    /// serial:PATH:BAUD.
+    #[arg(long, value_name = "CONN")]
+    pub to: String,
+    /// Log time per wall-clock time: 1 original timing, 10 ten times faster,
+    /// 0 as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Start again at the end, until Ctrl-C.
+    #[arg(long = "loop")]
+    pub looped: bool,
+    /// Start at this many seconds from the start of the log.
+    #[arg(long, value_name = "SECONDS")]
+    pub from: Option<f64>,
+    /// Stop at this many seconds from the start of the log.
+    #[arg(long, value_name = "SECONDS")]
+    pub until: Option<f64>,
+    /// Inject a sensor fault, VAR:KIND@SECONDS[+DURATION][*MAGNITUDE] with
+    /// SECONDS from the start of the log. Repeatable.
+    #[arg(long, value_name = "SPEC")]
+    pub fault: Vec<FaultSpec>,
+    /// The receiver's tick, which a drift's "per tick" refers to (Hz).
+    #[arg(long, default_value_t = 10.0, value_name = "HZ")]
+    pub tick_hz: f64,
+}
+
+pub fn run_cli(args: ReplayArgs) -> anyhow::Result<()> {
+    let cfg = ReplayConfig {
+        path: args.file,
+        speed: args.speed,
+        looped: args.looped,
+        from_s: args.from,
+        until_s: args.until,
+        faults: args.fault,
+        tick_hz: args.tick_hz,
+    };
+    let path = cfg.path.clone();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let link = VehicleLink::open(&args.to).await?;
+        if let Some(a) = link.local_addr() {
+            println!("replay: listening on {a}; starts when the peer connects or speaks");
+        }
+        let ctrl_c = async {
+            let _ = tokio::signal::ctrl_c().await;
+        };
+        let s = replay(cfg, link, ctrl_c).await?;
+        print_summary(&path, &s);
+        Ok(())
+    })
+}
+
+fn print_summary(path: &Path, s: &ReplaySummary) {
+    let how = if s.interrupted { " (interrupted)" } else { "" };
+    println!(
+        "replayed {}: {} records in {} pass(es), {:.1} s of log in {:.1} s{how}",
+        path.display(),
+        s.sent,
+        s.passes,
+        s.span_s,
+        s.wall_s
+    );
+    let l = &s.log;
+    println!(
+        "corrupt skipped: {} stretches ({} bytes): {} bad CRC, {} unknown id, {} bad payload, {} unsupported flags, {} garbage, {} truncated",
+        l.corrupt, l.corrupt_bytes, l.bad_crc, l.unknown_id, l.bad_payload, l.unsupported_flags, l.garbage, l.truncated
+    );
+    if s.before_from > 0 {
+        println!("before --from: {} records not sent", s.before_from);
+    }
+    if s.faulted > 0 {
+        println!(
+            "faulted: {} records rewritten by an active fault",
+            s.faulted
+        );
+    }
+    let by: Vec<String> = s.by_type.iter().map(|(k, n)| format!("{k} {n}")).collect();
+    println!("by type: {}", by.join(", "));
+    println!(
+        "link: {} packets sent, {} dropped while down, {} send errors; {} messages heard (ignored)",
+        s.link.sent, s.link.dropped_down, s.link.send_errors, s.heard
+    );
+}
