@@ -16,6 +16,7 @@
 //!   against wall-clock time.
 
 pub mod commands;
+pub mod demo;
 pub mod demo_score;
 pub mod field_faults;
 pub mod healthy_std;
