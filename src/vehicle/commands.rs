@@ -1,7 +1,10 @@
 //! The commands a simulated autopilot answers: the ones that set what it
 //! streams. Everything else addressed to it gets COMMAND_ACK UNSUPPORTED, as
 //! ArduPilot answers a command it does not implement; messages for another
-//! system or component are ignored.
+//! system or component are ignored. A refusal (DENIED, UNSUPPORTED) is not
+//! sent for a broadcast command (target 0): another component on the link
+//! (uavdiag itself answers MAV_CMD_REQUEST_MESSAGE) may well support it, and
+//! its ACK must not be drowned by ours.
 
 // REQUEST_DATA_STREAM, its stream groups and GET_MESSAGE_INTERVAL are
 // deprecated in MAVLink but ArduPilot honours them, and MAVProxy and Mission
@@ -101,6 +104,13 @@ impl CommandTarget {
             ) => MavResult::MAV_RESULT_DENIED,
             _ => MavResult::MAV_RESULT_UNSUPPORTED,
         };
+        let broadcast = c.target_system == 0 || c.target_component == 0;
+        if broadcast && result != MavResult::MAV_RESULT_ACCEPTED {
+            return Handled {
+                replies,
+                command: Some((c.command, result)),
+            };
+        }
         // The crate's COMMAND_ACK has no target fields: it goes to the link.
         replies.push(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
             command: c.command,
