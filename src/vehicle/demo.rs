@@ -109,10 +109,10 @@ where
     let flight_s = plan.sim.duration_s;
     writeln!(
         out,
-        "uavdiag demo: seed {}, {:.0} s {:?} flight at {}× ({}); daemon on {daemon_url}, vehicle on {vehicle_url}",
+        "uavdiag demo: seed {}, {:.0} s {} flight at {}× ({}); daemon on {daemon_url}, vehicle on {vehicle_url}",
         plan.sim.seed,
         flight_s,
-        plan.sim.profile,
+        format!("{:?}", plan.sim.profile).to_lowercase(),
         plan.speed,
         if plan.speed > 0.0 {
             format!("about {:.0} s", flight_s / plan.speed)
