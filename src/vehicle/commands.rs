@@ -125,7 +125,7 @@ impl CommandTarget {
 
 /// A message id carried in a float parameter: a whole number in 0..2^24.
 fn param_to_id(p: f32) -> Option<u32> {
-    (p.is_finite() && p >= 0.0 && p < 16_777_216.0 && p.fract() == 0.0).then_some(p as u32)
+    ((0.0..16_777_216.0).contains(&p) && p.fract() == 0.0).then_some(p as u32)
 }
 
 #[cfg(test)]

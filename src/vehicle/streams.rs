@@ -219,11 +219,11 @@ impl StreamTable {
     pub fn set_data_stream(&mut self, stream_id: u8, rate_hz: u16, start: bool) {
         let all = stream_id == MavDataStream::MAV_DATA_STREAM_ALL as u8;
         let interval = (start && rate_hz > 0).then(|| 1.0 / f64::from(rate_hz));
-        for i in 0..STREAMS.len() {
-            let Some(g) = STREAMS[i].group else { continue };
+        for (slot, s) in self.slots.iter_mut().zip(&STREAMS) {
+            let Some(g) = s.group else { continue };
             if all || g as u8 == stream_id {
-                self.slots[i].interval_s = interval;
-                self.slots[i].next_s = 0.0;
+                slot.interval_s = interval;
+                slot.next_s = 0.0;
             }
         }
     }
