@@ -39,6 +39,8 @@ enum Command {
     Run(uavdiag::config::RunArgs),
     /// Diagnose a log offline (.tlog, .bin, .log): a timeline of diagnoses.
     Diagnose(uavdiag::diagnose::DiagnoseArgs),
+    /// Re-send a recorded .tlog with its original timing, optionally faulted.
+    Replay(uavdiag::vehicle::replay::ReplayArgs),
 }
 
 fn main() -> ExitCode {
@@ -56,6 +58,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => uavdiag::train_cli::run_eval(args),
         Command::Run(args) => uavdiag::daemon::run_cli(args),
         Command::Diagnose(args) => uavdiag::diagnose::run_cli(args),
+        Command::Replay(args) => uavdiag::vehicle::replay::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
