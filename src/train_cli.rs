@@ -38,14 +38,16 @@ pub struct FlightSource {
     /// Flights saved by `uavdiag dataset` (a folder of CSV files).
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Tick rate (Hz) of the series.
-    #[arg(long, default_value_t = 10.0)]
-    pub rate: f64,
     #[command(flatten)]
     pub import: ImportArgs,
 }
 
 impl FlightSource {
+    /// Tick rate (Hz) of the series (`--rate`, shared with log import).
+    pub fn rate(&self) -> f64 {
+        self.import.config().resample.rate_hz
+    }
+
     pub fn load(&self, progress: bool) -> Result<Vec<FlightSeries>> {
         let mut out = Vec::new();
         if let Some(dir) = &self.data {
@@ -68,12 +70,11 @@ impl FlightSource {
                 seeds: self.seed..self.seed + self.flights,
                 duration_s: self.duration,
                 profiles,
-                rate_hz: self.rate,
+                rate_hz: self.rate(),
             };
             out.extend(flights::simulate_batch(&batch, progress)?);
         }
-        let mut import_cfg = self.import.config();
-        import_cfg.resample.rate_hz = self.rate;
+        let import_cfg = self.import.config();
         for log in &self.logs {
             out.push(flights::from_log(log, &import_cfg)?);
         }
@@ -122,6 +123,9 @@ pub struct DatasetArgs {
     /// Stride between faulty windows (default: the protocol's).
     #[arg(long)]
     pub stride: Option<usize>,
+    /// Stride between healthy windows (default: the protocol's).
+    #[arg(long)]
+    pub healthy_stride: Option<usize>,
     /// Faulty copies of each flight (onboard protocol).
     #[arg(long)]
     pub faults_per_flight: Option<usize>,
@@ -135,6 +139,9 @@ impl DatasetArgs {
         let mut c = DatasetConfig::for_protocol(self.protocol);
         if let Some(s) = self.stride {
             c.stride = s;
+        }
+        if let Some(s) = self.healthy_stride {
+            c.healthy_stride = s;
         }
         if let Some(f) = self.faults_per_flight {
             c.faults_per_flight = f;
@@ -160,7 +167,10 @@ pub fn run_dataset(args: BuildDatasetArgs) -> Result<()> {
     let flights = args.source.load(true)?;
     let ds = Dataset::build(&flights, &args.dataset.config())?;
     println!("{} flights, {} windows", flights.len(), ds.len());
-    for (c, n) in crate::classes::FaultClass::ALL.iter().zip(ds.class_counts()) {
+    for (c, n) in crate::classes::FaultClass::ALL
+        .iter()
+        .zip(ds.class_counts())
+    {
         println!("  {:>8}: {n}", c.name());
     }
     if let Some(dir) = &args.out {
@@ -256,20 +266,42 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         progress: !args.quiet,
         ..TrainConfig::default()
     };
-    let out_dir = args.out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let out_dir = args
+        .out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let ckpt = tempdir_beside(&args.out)?;
     let provenance = Provenance {
-        data: format!("{}; protocol {:?}, {} windows", args.source.describe(), ds_cfg.protocol, ds.len()),
+        data: format!(
+            "{}; protocol {:?}, {} windows",
+            args.source.describe(),
+            ds_cfg.protocol,
+            ds.len()
+        ),
         seed: args.train_seed,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         date: today(),
         metrics: serde_json::Value::Null,
     };
-    let mut trained = train::train(&ds, &train_ex, &val_ex, &model_cfg, &cfg, Some(&ckpt), args.source.rate, provenance)?;
+    let mut trained = train::train(
+        &ds,
+        &train_ex,
+        &val_ex,
+        &model_cfg,
+        &cfg,
+        Some(&ckpt),
+        args.source.rate(),
+        provenance,
+    )?;
     let diag = trained.diagnoser()?;
     let val = train::evaluate(&diag, &ds, &val_ex, 0.9)?;
-    println!("validation ({} windows of held-out flights):\n{}", val_ex.len(), val.to_text());
+    println!(
+        "validation ({} windows of held-out flights):\n{}",
+        val_ex.len(),
+        val.to_text()
+    );
     trained.meta.provenance.metrics = serde_json::json!({
         "validation": summary(&val),
         "best_epoch": trained.best_epoch,
@@ -323,19 +355,25 @@ pub struct EvalArgs {
 }
 
 pub fn run_eval(args: EvalArgs) -> Result<()> {
-    let diag = model::Diagnoser::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    if (diag.meta().rate_hz - args.source.rate).abs() > 1e-9 {
+    let diag = model::Diagnoser::load(&args.model)
+        .with_context(|| format!("loading {}", args.model.display()))?;
+    if (diag.meta().rate_hz - args.source.rate()).abs() > 1e-9 {
         bail!(
             "model {} was trained at {} Hz, the flights would be resampled at {} Hz (--rate)",
             args.model.display(),
             diag.meta().rate_hz,
-            args.source.rate
+            args.source.rate()
         );
     }
     let flights = args.source.load(true)?;
     let ds = Dataset::build(&flights, &args.dataset.config())?;
     let conf = train::evaluate(&diag, &ds, &ds.examples, args.alarm_threshold)?;
-    println!("{} — {}\n{}", args.model.display(), args.source.describe(), conf.to_text());
+    println!(
+        "{} — {}\n{}",
+        args.model.display(),
+        args.source.describe(),
+        conf.to_text()
+    );
     if let Some(p) = &args.json {
         let report = serde_json::json!({
             "model": args.model.display().to_string(),
@@ -344,7 +382,8 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
             "alarm_threshold": args.alarm_threshold,
             "metrics": summary(&conf),
         });
-        std::fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+        std::fs::write(p, serde_json::to_string_pretty(&report)?)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     if let Some(p) = &args.png {
         let labels = crate::classes::names();
@@ -369,7 +408,11 @@ pub fn summary(c: &Confusion) -> serde_json::Value {
 }
 
 /// Evaluate on examples of a dataset (for tests and ablations).
-pub fn evaluate_examples(diag: &model::Diagnoser, ds: &Dataset, ex: &[Example]) -> Result<Confusion> {
+pub fn evaluate_examples(
+    diag: &model::Diagnoser,
+    ds: &Dataset,
+    ex: &[Example],
+) -> Result<Confusion> {
     train::evaluate(diag, ds, ex, 0.9)
 }
 

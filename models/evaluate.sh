@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Re-measure the shipped model's card (models/README.md) on flights it never
+# saw: held-out simulator seeds (so other random airframes, winds and
+# pilots), a profile it was not trained on (hover), and the real tlog in
+# ../shared/data/real/ with the paper's faults injected into it.
+#
+#   models/evaluate.sh [MODEL] [OUT_DIR]    (defaults: models/stdgcn.safetensors, out/eval)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+MODEL=${1:-models/stdgcn.safetensors}
+OUT=${2:-out/eval}
+REAL=${REAL:-../shared/data/real/dronekit_flight_replay_2015-07-05_quad.tlog}
+export RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-1}
+BIN=target/release/uavdiag
+[ -x "$BIN" ] || cargo build --release
+mkdir -p "$OUT"
+
+run() { # name, eval args...
+  local name=$1; shift
+  "$BIN" eval "$MODEL" "$@" --json "$OUT/$name.json" --png "$OUT/$name.png" > "$OUT/$name.txt"
+  echo "== $name: $*"
+  tail -n 4 "$OUT/$name.txt"
+}
+
+run heldout-seeds --flights 12 --seed 10000 --duration 120 --profiles manual,mission,mixed --fault-seed 10000
+run heldout-hover --flights 6 --seed 20000 --duration 120 --profiles hover --fault-seed 20000
+if [ -f "$REAL" ]; then
+  run real-tlog --flights 0 --log "$REAL" --faults-per-flight 60 --fault-seed 30000
+else
+  echo "== real-tlog: skipped, $REAL not found"
+fi

@@ -1,0 +1,108 @@
+//! A tiny training run on simulated flights: the loss falls, the saved
+//! model loads back and says the same thing, and evaluation runs on a flight
+//! that was never trained on.
+
+use uavdiag::dataset::{self, Dataset, DatasetConfig};
+use uavdiag::flights::{self, SimBatch};
+use uavdiag::model::{Diagnoser, ModelConfig, Provenance, TemporalPadding};
+use uavdiag::sim::Profile;
+use uavdiag::train::{self, TrainConfig};
+
+fn flights(seeds: std::ops::Range<u64>) -> Vec<uavdiag::series::FlightSeries> {
+    flights::simulate_batch(
+        &SimBatch {
+            seeds,
+            duration_s: 30.0,
+            profiles: vec![Profile::Manual, Profile::Mission],
+            rate_hz: 10.0,
+        },
+        false,
+    )
+    .expect("simulating")
+}
+
+fn small_dataset(flights: &[uavdiag::series::FlightSeries]) -> Dataset {
+    let cfg = DatasetConfig {
+        stride: 40,
+        healthy_stride: 40,
+        faults_per_flight: 5,
+        ..DatasetConfig::onboard()
+    };
+    Dataset::build(flights, &cfg).expect("dataset")
+}
+
+#[test]
+fn tiny_training_lowers_the_loss_and_round_trips() {
+    let train_flights = flights(100..104);
+    let ds = small_dataset(&train_flights);
+    let all: Vec<usize> = (0..train_flights.len()).collect();
+    let examples = ds.subset_flights(&all);
+    assert!(
+        examples.len() >= 30,
+        "only {} training windows",
+        examples.len()
+    );
+    let model_cfg = ModelConfig {
+        temporal_padding: TemporalPadding::Valid,
+        ..ModelConfig::default()
+    };
+    let cfg = TrainConfig {
+        epochs: 4,
+        batch_size: 16,
+        patience: 0,
+        progress: false,
+        ..TrainConfig::default()
+    };
+    let provenance = Provenance {
+        data: "tests/train_small.rs".into(),
+        seed: 0,
+        command: "cargo test".into(),
+        date: "test".into(),
+        metrics: serde_json::Value::Null,
+    };
+    eprintln!("{} training windows", examples.len());
+    let trained = train::train(
+        &ds,
+        &examples,
+        &[],
+        &model_cfg,
+        &cfg,
+        None,
+        10.0,
+        provenance,
+    )
+    .expect("training");
+    let losses: Vec<f64> = trained.history.iter().map(|h| h.train_loss).collect();
+    eprintln!("train losses per epoch: {losses:?}");
+    assert_eq!(losses.len(), 4);
+    assert!(losses.iter().all(|l| l.is_finite()));
+    assert!(losses[3] < 0.9 * losses[0], "loss did not fall: {losses:?}");
+
+    // Saved and loaded, the model gives the same probabilities.
+    let dir = std::env::temp_dir().join(format!("uavdiag-train-small-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("tiny.safetensors");
+    trained.save(&path).expect("saving");
+    let loaded = Diagnoser::load(&path).expect("loading");
+    let direct = trained.diagnoser().expect("diagnoser");
+    let w = ds.window_of(&examples[0]);
+    let (a, b) = (direct.infer(w).unwrap(), loaded.infer(w).unwrap());
+    for (x, y) in a.class_probs.iter().zip(b.class_probs.iter()) {
+        assert!((x - y).abs() < 1e-6, "{a:?} vs {b:?}");
+    }
+
+    // Evaluation on a flight it never saw runs and counts every window.
+    let held_out = flights(200..201);
+    let test_ds = small_dataset(&held_out);
+    let conf = train::evaluate(&loaded, &test_ds, &test_ds.examples, 0.9).expect("eval");
+    assert_eq!(conf.total() as usize, test_ds.len());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn flight_split_keeps_every_flight_on_one_side() {
+    let (train, test) = dataset::split_flights(20, 0.25, 3);
+    assert_eq!(train.len() + test.len(), 20);
+    assert_eq!(test.len(), 5);
+    assert!(train.iter().all(|f| !test.contains(f)));
+}
