@@ -522,11 +522,14 @@ fn main() -> Result<()> {
         }
     }
     println!(
-        "streaming step p99 {:.3} ms wall (target <= 0.5 ms: {}), {:.3} ms CPU ({})",
+        "streaming step p99 {:.3} ms wall (target <= 0.5 ms: {}), {:.3} ms CPU ({}); {} of {} steps over 0.5 ms wall, {} over 0.5 ms CPU",
         streaming.p99,
         verdict(streaming.p99 <= 0.5),
         streaming.cpu_p99,
         verdict(streaming.cpu_p99 <= 0.5),
+        stream_times.wall_ms.iter().filter(|&&t| t > 0.5).count(),
+        streaming.n,
+        stream_times.cpu_ms.iter().filter(|&&t| t > 0.5).count(),
     );
     println!(
         "allocator calls in {} streaming steps: {allocations} (target 0: {})",
