@@ -117,6 +117,9 @@ pub fn fit_normalization(ds: &Dataset, train: &[Example]) -> ([f32; N_VARS], [f3
 }
 
 /// Train on `train`, early-stop on `val` (examples of other flights).
+// Each argument is a different input of a training run; bundling them into
+// a struct would only rename the call site.
+#[allow(clippy::too_many_arguments)]
 pub fn train(
     ds: &Dataset,
     train: &[Example],
@@ -256,7 +259,7 @@ fn reseed(varmap: &VarMap, seed: u64) -> Result<()> {
     let data = varmap.data().lock().expect("varmap lock");
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
-    let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed_0f_57d6c0);
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed_0f57_d6c0);
     for name in names {
         let var = &data[name];
         let values = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
