@@ -204,6 +204,8 @@ pub struct ModelConfig {
     pub path: PathBuf,
     /// CPU threads for inference.
     pub threads: usize,
+    /// How the model runs: streaming when it can (auto), or forced.
+    pub engine: EngineChoice,
 }
 
 impl Default for ModelConfig {
@@ -211,7 +213,31 @@ impl Default for ModelConfig {
         ModelConfig {
             path: PathBuf::from("models/stdgcn.safetensors"),
             threads: 1,
+            engine: EngineChoice::Auto,
         }
+    }
+}
+
+/// `model.engine`: how the model is run at each tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum EngineChoice {
+    /// Streaming when the model has valid padding (and no yaw level), else full.
+    #[default]
+    Auto,
+    /// Recompute the whole window at every tick.
+    Full,
+    /// One new column per layer per tick; refused for a model that cannot.
+    Streaming,
+}
+
+impl fmt::Display for EngineChoice {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            EngineChoice::Auto => "auto",
+            EngineChoice::Full => "full",
+            EngineChoice::Streaming => "streaming",
+        })
     }
 }
 
@@ -502,6 +528,9 @@ impl Config {
         if let Some(t) = o.threads {
             self.model.threads = t;
         }
+        if let Some(e) = o.engine {
+            self.model.engine = e;
+        }
         if let Some(a) = o.alarm_threshold {
             self.decision.alarm_threshold = a;
         }
@@ -537,6 +566,9 @@ pub struct Overrides {
     /// Inference threads (model.threads).
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
+    /// How the model runs (model.engine): auto, full or streaming.
+    #[arg(long, value_name = "ENGINE")]
+    pub engine: Option<EngineChoice>,
     /// Fault probability that counts as an alarm tick (decision.alarm_threshold).
     #[arg(long, value_name = "P")]
     pub alarm_threshold: Option<f32>,
@@ -692,6 +724,23 @@ mod tests {
             bad.resolve().unwrap_err().to_string(),
             "decision.alarm_threshold: 1.7 is outside 0..1"
         );
+    }
+
+    #[test]
+    fn the_engine_is_auto_by_default_and_named_when_wrong() {
+        assert_eq!(Config::default().model.engine, EngineChoice::Auto);
+        let c = parse("[model]\nengine = \"streaming\"\n").unwrap();
+        assert_eq!(c.model.engine, EngineChoice::Streaming);
+        let e = err("[model]\nengine = \"fast\"\n");
+        assert!(e.contains("fast") && e.contains("engine"), "{e}");
+        let args = RunArgs {
+            config: None,
+            overrides: Overrides {
+                engine: Some(EngineChoice::Full),
+                ..Overrides::default()
+            },
+        };
+        assert_eq!(args.resolve().unwrap().model.engine, EngineChoice::Full);
     }
 
     #[test]

@@ -2,16 +2,20 @@
 //! inference thread, `uavdiag diagnose` and the benchmarks need not know which.
 //!
 //! - [`Engine::Full`]: the whole window through [`Diagnoser`] at every tick.
-//! - A streaming runner (one new column per layer per tick) is meant to be a
-//!   second variant: its `infer` arm takes `input.newest()` when
-//!   `input.follows(previous)` and otherwise primes itself from
-//!   `input.window` (after a skipped tick or a cleared window), so skipping
-//!   an inference never desynchronises it.
+//! - [`Engine::Streaming`]: [`StreamingStdgcn`], one new column per layer per
+//!   tick (valid-padding models only). Later in the same run it pushes the
+//!   samples it has not seen yet (the newest one, or the few of ticks skipped
+//!   while it was busy); on a new run — the window cleared by a gap, a
+//!   reboot, an invalid sample, a disarm or a stale link — it resets and
+//!   primes itself from `input.window`. Either way its result is the full
+//!   forward of that window.
+//!
+//! `model.engine = "auto"` picks streaming whenever the model allows it.
 
 use std::path::Path;
 
-use crate::config::Config;
-use crate::model::{Diagnoser, Inference, ModelError};
+use crate::config::{Config, EngineChoice};
+use crate::model::{Diagnoser, Inference, ModelError, StreamError, StreamingStdgcn};
 use crate::telemetry::window::WINDOW_LEN;
 use crate::variables::Sample;
 
@@ -65,30 +69,155 @@ pub enum EngineError {
         model: usize,
         daemon: usize,
     },
+    #[error(
+        "model.engine = \"streaming\", but model.path {path} cannot be streamed: {source} \
+         (use model.engine = \"auto\" or \"full\", or a valid-padding model)"
+    )]
+    NotStreamable {
+        path: String,
+        #[source]
+        source: StreamError,
+    },
+}
+
+/// Why one tick's inference failed (the engine stays usable).
+#[derive(Debug, thiserror::Error)]
+pub enum InferError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Stream(#[from] StreamError),
+    #[error("the window has {got} samples, the model needs {want}")]
+    ShortWindow { got: usize, want: usize },
+}
+
+/// The streaming runner and what it needs to follow the daemon's ticks.
+#[derive(Debug, Clone)]
+pub struct Streaming {
+    runner: StreamingStdgcn,
+    rate_hz: f64,
+    /// The (run, index) of the last sample the runner took, when its state
+    /// is the window ending there.
+    last: Option<(u64, u64)>,
+    primes: u64,
+}
+
+impl Streaming {
+    /// A streaming engine for `diagnoser`'s model (refused unless the model
+    /// has valid padding and sees yaw only through its differences).
+    pub fn new(diagnoser: &Diagnoser) -> Result<Streaming, StreamError> {
+        Ok(Streaming {
+            runner: StreamingStdgcn::new(diagnoser)?,
+            rate_hz: diagnoser.meta().rate_hz,
+            last: None,
+            primes: 0,
+        })
+    }
+
+    pub fn runner(&self) -> &StreamingStdgcn {
+        &self.runner
+    }
+
+    /// Times the runner was reset and refilled from a whole window (once per
+    /// run that reached a full window, plus after refused samples).
+    pub fn primes(&self) -> u64 {
+        self.primes
+    }
+
+    fn infer(&mut self, input: &EngineInput) -> Result<Inference, InferError> {
+        let want = self.runner.window();
+        if input.window.len() < want {
+            return Err(InferError::ShortWindow {
+                got: input.window.len(),
+                want,
+            });
+        }
+        let window = &input.window[input.window.len() - want..];
+        if let Some((run, index)) = self.last {
+            // Later in the same run: push the samples it has not seen, the
+            // window's last `missed` (one, unless ticks were skipped while the
+            // inference thread was busy).
+            let missed = input.index.saturating_sub(index) as usize;
+            if run == input.run && (1..=want).contains(&missed) {
+                self.last = None;
+                let mut out = None;
+                for s in &window[want - missed..] {
+                    out = self.runner.push(s)?;
+                }
+                if let Some(inf) = out {
+                    self.last = Some((input.run, input.index));
+                    return Ok(inf);
+                }
+            }
+        }
+        // A new run (the window was cleared), a refused sample or a long
+        // skip: start over from the window (exact: with valid padding the
+        // result depends on it alone).
+        self.last = None;
+        self.primes += 1;
+        self.runner.reset();
+        let mut out = None;
+        for s in window {
+            out = self.runner.push(s)?;
+        }
+        let inf = out.ok_or(InferError::ShortWindow {
+            got: self.runner.samples(),
+            want,
+        })?;
+        self.last = Some((input.run, input.index));
+        Ok(inf)
+    }
 }
 
 /// A way of running the model.
+// One per daemon, moved once into the inference thread: boxing the larger
+// variant would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum Engine {
     /// The whole window at every tick.
     Full(Diagnoser),
+    /// One new column per layer per tick.
+    Streaming(Streaming),
 }
 
 impl Engine {
     /// Loads the weights at `path` as a full-window engine.
     pub fn load_full(path: &Path) -> Result<Engine, EngineError> {
-        Diagnoser::load(path)
-            .map(Engine::Full)
-            .map_err(|source| EngineError::Load {
-                path: path.display().to_string(),
-                source,
-            })
+        Engine::load(path, EngineChoice::Full)
     }
 
-    /// Loads `cfg.model.path` and refuses a model made for another tick rate
-    /// or window length.
+    /// Loads the weights at `path` and runs them as `choice` says: `Auto`
+    /// streams when the model allows it, else runs the full window;
+    /// `Streaming` on a model that cannot stream is an error naming it.
+    pub fn load(path: &Path, choice: EngineChoice) -> Result<Engine, EngineError> {
+        let d = Diagnoser::load(path).map_err(|source| EngineError::Load {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Engine::from_diagnoser(d, choice).map_err(|source| EngineError::NotStreamable {
+            path: path.display().to_string(),
+            source,
+        })
+    }
+
+    /// As [`Self::load`], from a model in memory.
+    pub fn from_diagnoser(d: Diagnoser, choice: EngineChoice) -> Result<Engine, StreamError> {
+        match choice {
+            EngineChoice::Full => Ok(Engine::Full(d)),
+            EngineChoice::Streaming => Streaming::new(&d).map(Engine::Streaming),
+            EngineChoice::Auto => match Streaming::new(&d) {
+                Ok(s) => Ok(Engine::Streaming(s)),
+                Err(StreamError::NotValid(_) | StreamError::YawLevel) => Ok(Engine::Full(d)),
+                Err(e) => Err(e),
+            },
+        }
+    }
+
+    /// Loads `cfg.model.path` as `cfg.model.engine` says and refuses a model
+    /// made for another tick rate or window length.
     pub fn for_config(cfg: &Config) -> Result<Engine, EngineError> {
-        let engine = Engine::load_full(&cfg.model.path)?;
+        let engine = Engine::load(&cfg.model.path, cfg.model.engine)?;
         engine.check(&cfg.model.path, cfg.telemetry.rate_hz, WINDOW_LEN)?;
         Ok(engine)
     }
@@ -116,6 +245,7 @@ impl Engine {
     pub fn name(&self) -> &'static str {
         match self {
             Engine::Full(_) => "full window",
+            Engine::Streaming(_) => "streaming",
         }
     }
 
@@ -123,6 +253,7 @@ impl Engine {
     pub fn window(&self) -> usize {
         match self {
             Engine::Full(d) => d.window(),
+            Engine::Streaming(s) => s.runner.window(),
         }
     }
 
@@ -130,13 +261,24 @@ impl Engine {
     pub fn rate_hz(&self) -> f64 {
         match self {
             Engine::Full(d) => d.meta().rate_hz,
+            Engine::Streaming(s) => s.rate_hz,
+        }
+    }
+
+    /// Drops any state carried between ticks: the next inference starts
+    /// from its window alone.
+    pub fn forget(&mut self) {
+        if let Engine::Streaming(s) = self {
+            s.last = None;
+            s.runner.reset();
         }
     }
 
     /// Diagnoses one tick.
-    pub fn infer(&mut self, input: &EngineInput) -> Result<Inference, ModelError> {
+    pub fn infer(&mut self, input: &EngineInput) -> Result<Inference, InferError> {
         match self {
-            Engine::Full(d) => d.infer(input.window),
+            Engine::Full(d) => Ok(d.infer(input.window)?),
+            Engine::Streaming(s) => s.infer(input),
         }
     }
 }
@@ -175,6 +317,127 @@ mod tests {
         assert!(!input.follows((2, 5)), "a skipped tick");
         assert!(!input.follows((1, 6)), "another run");
         assert_eq!(input.newest(), Some(&w[2]));
+    }
+
+    use crate::model::{a_hat, ModelConfig, ModelMeta, Provenance, Stdgcn, TemporalPadding};
+    use crate::variables::N_VARS;
+    use candle_core::{DType, Device};
+    use candle_nn::{VarBuilder, VarMap};
+    use rand::{Rng, SeedableRng};
+
+    fn tiny(padding: TemporalPadding) -> Diagnoser {
+        let cfg = ModelConfig {
+            window: 30,
+            channels: vec![4, 6],
+            head_channels: 4,
+            kernel: 3,
+            fc: 8,
+            temporal_padding: padding,
+            ..ModelConfig::default()
+        };
+        let dev = Device::Cpu;
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
+        let model = Stdgcn::new(&cfg, &a_hat(cfg.use_graph, &dev).unwrap(), vb).unwrap();
+        let meta = ModelMeta::new(
+            cfg,
+            [0.0; N_VARS],
+            [1.0; N_VARS],
+            10.0,
+            Provenance::default(),
+        );
+        Diagnoser::from_parts(model, meta).unwrap()
+    }
+
+    fn samples(n: usize, seed: u64) -> Vec<Sample> {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| std::array::from_fn(|_| rng.random_range(-2.0..2.0)))
+            .collect()
+    }
+
+    fn close(a: &Inference, b: &Inference) -> f32 {
+        let c = a.class_probs.iter().zip(&b.class_probs);
+        let v = a.var_probs.iter().zip(&b.var_probs);
+        c.chain(v).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    }
+
+    #[test]
+    fn auto_streams_a_valid_padding_model_and_runs_a_same_padding_one_in_full() {
+        let valid = Engine::from_diagnoser(tiny(TemporalPadding::Valid), EngineChoice::Auto);
+        assert_eq!(valid.unwrap().name(), "streaming");
+        let same = Engine::from_diagnoser(tiny(TemporalPadding::Same), EngineChoice::Auto);
+        assert_eq!(same.unwrap().name(), "full window");
+        let forced = Engine::from_diagnoser(tiny(TemporalPadding::Valid), EngineChoice::Full);
+        assert_eq!(forced.unwrap().name(), "full window");
+        let refused = Engine::from_diagnoser(tiny(TemporalPadding::Same), EngineChoice::Streaming);
+        assert!(
+            matches!(refused, Err(StreamError::NotValid(_))),
+            "{refused:?}"
+        );
+    }
+
+    /// Runs of consecutive ticks, a skipped tick, new runs (what a gap, a
+    /// reboot, an invalid sample or a stale link make) and a refused sample:
+    /// streaming says what the full window says, and primes only when it must.
+    #[test]
+    fn streaming_follows_runs_skips_and_refusals_like_the_full_window() {
+        let d = tiny(TemporalPadding::Valid);
+        let w = d.window();
+        let mut full = Engine::Full(d.clone());
+        let mut stream = Engine::from_diagnoser(d, EngineChoice::Streaming).unwrap();
+        let data = samples(200, 7);
+        // (run, first tick index of the run in `data`, ticks with inference)
+        let mut worst = 0f32;
+        let mut check = |run: u64, start: usize, indices: &[u64]| {
+            for &index in indices {
+                let end = start + index as usize;
+                let input = EngineInput {
+                    window: &data[end - w..end],
+                    run,
+                    index,
+                };
+                let a = full.infer(&input).unwrap();
+                let b = stream.infer(&input).unwrap();
+                worst = worst.max(close(&a, &b));
+            }
+        };
+        let n = w as u64;
+        check(0, 0, &[n, n + 1, n + 2, n + 4, n + 5]); // skipped n + 3
+        check(1, 37, &[n, n + 1, n + 2]); // a cleared window: a new run
+        check(2, 37, &[n + 10, n + 11]); // same data, another run
+        assert!(
+            worst < 1e-5,
+            "streaming differs from the full window by {worst}"
+        );
+        let Engine::Streaming(s) = &stream else {
+            unreachable!()
+        };
+        assert_eq!(
+            s.primes(),
+            3,
+            "primes: the first window and two new runs (a skip catches up)"
+        );
+
+        // A NaN sample is refused; the next tick starts over and agrees again.
+        let mut bad = data[100 - w..100].to_vec();
+        bad[w - 1][3] = f32::NAN;
+        fn input(window: &[Sample], index: u64) -> EngineInput<'_> {
+            EngineInput {
+                window,
+                run: 5,
+                index,
+            }
+        }
+        stream.infer(&input(&data[99 - w..99], n)).unwrap();
+        let e = stream.infer(&input(&bad, n + 1)).unwrap_err();
+        assert!(e.to_string().contains("not a finite number"), "{e}");
+        let next = &data[101 - w..101];
+        let a = full.infer(&input(next, n + 2)).unwrap();
+        let b = stream.infer(&input(next, n + 2)).unwrap();
+        assert!(close(&a, &b) < 1e-5);
+        let short = stream.infer(&input(&data[..w - 1], n + 3)).unwrap_err();
+        assert!(short.to_string().contains("needs"), "{short}");
     }
 
     #[test]

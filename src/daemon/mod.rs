@@ -33,7 +33,7 @@ use crate::config::{Config, RunArgs};
 use crate::link::Link;
 
 pub use diagnostician::{heartbeat_armed, Diagnostician, InferRequest, TickStep};
-pub use engine::{Engine, EngineError, EngineInput};
+pub use engine::{Engine, EngineError, EngineInput, InferError, Streaming};
 
 /// Run the daemon until `shutdown` resolves (SIGTERM/SIGINT in `uavdiag run`).
 pub async fn run(

@@ -129,19 +129,23 @@ fn serve(mut engine: Engine, jobs: std_mpsc::Receiver<Job>, done: mpsc::Sender<D
             index: job.request.index,
         };
         let t0 = Instant::now();
-        // A panic inside candle must not take the daemon down: it becomes an
-        // error for this tick (the full-window engine keeps no state to spoil).
+        // A panic inside the model must not take the daemon down: it becomes
+        // an error for this tick, and a streaming engine, whose state it may
+        // have left half-updated, starts over from the next window.
         let result = match catch_unwind(AssertUnwindSafe(|| engine.infer(&input))) {
             Ok(Ok(inf)) => Ok(inf),
             Ok(Err(e)) => Err(e.to_string()),
-            Err(panic) => Err(format!(
-                "the model panicked: {}",
-                panic
-                    .downcast_ref::<String>()
-                    .map(String::as_str)
-                    .or_else(|| panic.downcast_ref::<&str>().copied())
-                    .unwrap_or("(no message)")
-            )),
+            Err(panic) => {
+                engine.forget();
+                Err(format!(
+                    "the model panicked: {}",
+                    panic
+                        .downcast_ref::<String>()
+                        .map(String::as_str)
+                        .or_else(|| panic.downcast_ref::<&str>().copied())
+                        .unwrap_or("(no message)")
+                ))
+            }
         };
         let elapsed = t0.elapsed();
         let finished = Finished {

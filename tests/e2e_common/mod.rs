@@ -89,7 +89,11 @@ fn rough_norm() -> ([f32; N_VARS], [f32; N_VARS]) {
 /// softmax, whose first maximum is c1): the plumbing tests know what the
 /// daemon must report.
 pub fn write_model(path: &Path, rate_hz: f64, class: Option<FaultClass>) {
-    let cfg = ModelConfig::default();
+    write_model_with(path, rate_hz, class, ModelConfig::default())
+}
+
+/// [`write_model`] with another network configuration (e.g. valid padding).
+pub fn write_model_with(path: &Path, rate_hz: f64, class: Option<FaultClass>, cfg: ModelConfig) {
     let dev = Device::Cpu;
     let vm = VarMap::new();
     Stdgcn::new(
@@ -609,4 +613,18 @@ impl Vehicle {
 /// A STATUSTEXT body without the "uavdiag: " prefix.
 pub fn body(text: &str) -> &str {
     text.strip_prefix("uavdiag: ").unwrap_or(text)
+}
+
+/// Writes a simulated flight as a .tlog (system 1, component 1, MAVLink 2),
+/// stamped with the Unix time the flight says.
+pub fn write_tlog(path: &Path, flight: &SimFlight) {
+    use uavdiag::telemetry::tlog::TlogWriter;
+    let file = std::fs::File::create(path).unwrap();
+    let mut w = TlogWriter::new(std::io::BufWriter::new(file));
+    for (seq, (t, msg)) in flight.messages.iter().enumerate() {
+        let unix_us = flight.unix_at_boot_us + (t * 1e6).round() as u64;
+        w.write(unix_us, MavlinkVersion::V2, ap_header(seq as u8), msg)
+            .unwrap();
+    }
+    w.flush().unwrap();
 }
