@@ -102,7 +102,7 @@ async fn the_binary_prints_a_table_and_fails_clearly_when_nobody_answers() {
         "uavdiag: BIAS pitch_rate 94% [CRITICAL]",
         "bias on pitch_rate, p = 0.94",
         "100/100 samples",
-        "last 3.50 ms, p99 5.00 ms, 999 runs",
+        "last 3.50 ms, median -, p99 5.00 ms, 999 runs",
         "ATTITUDE 20.0, IMU 20.0, SERVO_OUTPUT_RAW 10.0",
         "lost 12, foreign 0, reconnects 2",
         "00h 01m 01s",
