@@ -399,10 +399,14 @@ pub fn run_cli(args: DiagnoseArgs) -> anyhow::Result<()> {
             label: spec.to_string(),
         });
     }
-    print!(
-        "{}",
-        header(&report, &series, &model, &engine, &args, arming.is_some())
-    );
+    say(&header(
+        &report,
+        &series,
+        &model,
+        &engine,
+        &args,
+        arming.is_some(),
+    ))?;
 
     let ticks = (0..series.len()).map(|i| LogTick {
         tick: Tick {
@@ -413,11 +417,11 @@ pub fn run_cli(args: DiagnoseArgs) -> anyhow::Result<()> {
         armed: arming.as_ref().and_then(|a| a[i]),
     });
     let d = diagnose_ticks(ticks, &mut engine, cfg.decision.clone());
-    print!("{}", render_timeline(&d, series.rate_hz));
+    say(&render_timeline(&d, series.rate_hz))?;
     if let Some(json) = &args.json {
         let text = serde_json::to_string_pretty(&timeline_json(&d, series.rate_hz))?;
         std::fs::write(json, text + "\n").with_context(|| format!("--json {}", json.display()))?;
-        println!("json:     {}", json.display());
+        say(&format!("json:     {}\n", json.display()))?;
     }
     if let Some(png) = &args.png {
         if d.entries.is_empty() {
@@ -430,9 +434,18 @@ pub fn run_cli(args: DiagnoseArgs) -> anyhow::Result<()> {
         }
         plot_timeline(&series, &entries, &spans, png)
             .with_context(|| format!("--png {}", png.display()))?;
-        println!("timeline: {}", png.display());
+        say(&format!("timeline: {}\n", png.display()))?;
     }
     Ok(())
+}
+
+/// Writes to stdout; a closed pipe (`| head`) is not an error worth a panic.
+fn say(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e).context("writing to stdout"),
+        _ => Ok(()),
+    }
 }
 
 fn header(
