@@ -110,7 +110,10 @@ fn uavdiag_run_stops_cleanly_on_sigterm() {
         if let Some(s) = child.try_wait().unwrap() {
             break s;
         }
-        assert!(t0.elapsed() < Duration::from_secs(5), "no exit 5 s after SIGTERM");
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "no exit 5 s after SIGTERM"
+        );
         std::thread::sleep(Duration::from_millis(20));
     };
     let out = child.wait_with_output().unwrap();
