@@ -74,7 +74,8 @@ async fn every_good_record_arrives_byte_exact_and_the_damaged_are_counted() {
     );
     assert_eq!(summary.sent, recs.len() as u64);
     assert_eq!(
-        summary.log, stats,
+        summary.tlog.as_ref(),
+        Some(&stats),
         "the replay counts the damage as the reader does"
     );
     assert_eq!(summary.faulted, 0);
@@ -85,7 +86,7 @@ async fn every_good_record_arrives_byte_exact_and_the_damaged_are_counted() {
     );
     eprintln!(
         "{} records ({} corrupt stretches skipped) of {span_s:.0} s replayed at {speed}× in {:.2} s",
-        summary.sent, summary.log.corrupt, summary.wall_s
+        summary.sent, stats.corrupt, summary.wall_s
     );
 }
 

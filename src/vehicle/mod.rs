@@ -4,8 +4,10 @@
 //!
 //! - [`sim_vehicle`]: `uavdiag sim --to CONN`, the simulator as a live
 //!   ArduCopter ([`streams`] what it sends, [`commands`] what it answers).
-//! - [`replay`]: `uavdiag replay FILE.tlog --to CONN`, a log re-sent with its
-//!   original timing, byte for byte unless a fault rewrites a record.
+//! - [`replay`]: `uavdiag replay FILE --to CONN`, a log re-sent with its
+//!   original timing: a .tlog byte for byte unless a fault rewrites a
+//!   record, a DataFlash log as the MAVLink the vehicle would have sent
+//!   ([`dataflash_mavlink`]).
 //! - [`field_faults`]: the paper's faults on the MAVLink fields that carry a
 //!   variable, in SI units, re-encoded in the message's units;
 //!   [`healthy_std`] the std(x) they scale with.
@@ -16,6 +18,7 @@
 //!   against wall-clock time.
 
 pub mod commands;
+pub mod dataflash_mavlink;
 pub mod demo;
 pub mod demo_score;
 pub mod field_faults;

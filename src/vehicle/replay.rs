@@ -1,29 +1,37 @@
-//! `uavdiag replay FILE.tlog --to CONN`: a recorded flight re-sent with its
-//! original timing (the .tlog's receive stamps, read by
-//! [`TlogReader`]; the mavlink crate's `file:` connection would drop them),
-//! at any speed, once or in a loop, all of it or a stretch.
+//! `uavdiag replay FILE --to CONN`: a recorded flight re-sent with its
+//! original timing, at any speed, once or in a loop, all of it or a stretch.
 //!
-//! Records go out as their original bytes, so an unfaulted replay is
-//! byte-exact; a record whose fields an active `--fault` rewrote is
-//! re-encoded with its original header and MAVLink version. Corrupted
-//! stretches of the log are skipped and counted. A recording cannot answer
-//! commands: what the receiver sends is heard and ignored.
+//! A `.tlog` is re-sent record by record at its receive stamps (read by
+//! [`TlogReader`]; the mavlink crate's `file:` connection would drop them),
+//! as the original bytes, so an unfaulted replay is byte-exact; a record
+//! whose fields an active `--fault` rewrote is re-encoded with its original
+//! header and MAVLink version. Corrupted stretches are skipped and counted.
+//! A DataFlash log (`.bin` or text `.log`) becomes the MAVLink a vehicle
+//! would have sent ([`DataflashMavlink`]), as system 1, component 1, at its
+//! boot-clock times. A recording cannot answer commands: what the receiver
+//! sends is heard and ignored.
 //!
 //! Times (`--from`, `--until`, fault onsets) are seconds from the log's first
-//! good record.
+//! record.
 
 use std::collections::BTreeMap;
 use std::future::Future;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use mavlink::Message;
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{MavHeader, MavlinkVersion, Message};
 
+use super::dataflash_mavlink::DataflashMavlink;
 use super::field_faults::{self, FieldFaults};
 use super::healthy_std;
 use super::link::{VehicleLink, VehicleLinkStats};
 use super::pacer::Pacer;
 use crate::faults::FaultSpec;
+use crate::telemetry::dataflash::{DataflashReader, DfStats};
+use crate::telemetry::dataflash_extract::DfConfig;
+use crate::telemetry::dataflash_text::DataflashTextReader;
+use crate::telemetry::import::{detect_format, LogFormat};
 use crate::telemetry::tlog::{TlogItem, TlogReader, TlogStats};
 
 #[derive(Debug, Clone)]
@@ -83,8 +91,10 @@ pub struct ReplaySummary {
     pub faulted: u64,
     /// Records before `--from`, read and not sent (reading stops at `--until`).
     pub before_from: u64,
-    /// The reader's counts of the last pass (corrupt stretches skipped).
-    pub log: TlogStats,
+    /// The reader's counts of the last pass (corrupt stretches skipped): a
+    /// .tlog's, or a DataFlash log's.
+    pub tlog: Option<TlogStats>,
+    pub dataflash: Option<DfStats>,
     /// Completed passes over the log.
     pub passes: u32,
     /// Log seconds replayed (one pass), wall-clock seconds taken (all).
@@ -153,6 +163,99 @@ pub async fn replay(
     Ok(summary)
 }
 
+/// One message to send, at `t_s` on the log's clock (Unix seconds in a
+/// .tlog, boot seconds in DataFlash).
+struct Item {
+    t_s: f64,
+    header: MavHeader,
+    version: MavlinkVersion,
+    message: MavMessage,
+    /// The packet as recorded (a .tlog); None: to be encoded.
+    raw: Option<Vec<u8>>,
+    offset: Option<u64>,
+}
+
+type File = std::io::BufReader<std::fs::File>;
+
+/// The records of a log, whatever its format.
+enum Source {
+    Tlog(TlogReader<File>),
+    Bin(DataflashMavlink<DataflashReader<File>>, u8),
+    Text(DataflashMavlink<DataflashTextReader<File>>, u8),
+}
+
+impl Source {
+    fn open(path: &Path) -> anyhow::Result<Source> {
+        let io = |e: std::io::Error| anyhow::anyhow!("{}: {e}", path.display());
+        Ok(match detect_format(path)? {
+            LogFormat::Tlog => Source::Tlog(TlogReader::open(path).map_err(io)?),
+            LogFormat::DataflashBin => Source::Bin(
+                DataflashMavlink::new(
+                    DataflashReader::open(path).map_err(io)?,
+                    DfConfig::default(),
+                ),
+                0,
+            ),
+            LogFormat::DataflashText => Source::Text(
+                DataflashMavlink::new(
+                    DataflashTextReader::open(path).map_err(io)?,
+                    DfConfig::default(),
+                ),
+                0,
+            ),
+            LogFormat::Messages => anyhow::bail!("{}: not a log file", path.display()),
+        })
+    }
+
+    fn next(&mut self) -> std::io::Result<Option<Item>> {
+        let (converted, seq) = match self {
+            Source::Tlog(r) => loop {
+                match r.next().transpose()? {
+                    None => return Ok(None),
+                    Some(TlogItem::Corrupt { .. }) => continue,
+                    Some(TlogItem::Record(rec)) => {
+                        let rec = *rec;
+                        return Ok(Some(Item {
+                            t_s: rec.unix_us as f64 * 1e-6,
+                            header: rec.header,
+                            version: rec.version,
+                            message: rec.message,
+                            raw: Some(rec.raw),
+                            offset: Some(rec.offset),
+                        }));
+                    }
+                }
+            },
+            Source::Bin(c, seq) => (c.next_message()?, seq),
+            Source::Text(c, seq) => (c.next_message()?, seq),
+        };
+        Ok(converted.map(|(t_s, message)| {
+            let header = MavHeader {
+                system_id: 1,
+                component_id: 1,
+                sequence: *seq,
+            };
+            *seq = seq.wrapping_add(1);
+            Item {
+                t_s,
+                header,
+                version: MavlinkVersion::V2,
+                message,
+                raw: None,
+                offset: None,
+            }
+        }))
+    }
+
+    fn stats(&self) -> (Option<TlogStats>, Option<DfStats>) {
+        match self {
+            Source::Tlog(r) => (Some(r.stats().clone()), None),
+            Source::Bin(c, _) => (None, Some(c.stats().clone())),
+            Source::Text(c, _) => (None, Some(c.stats().clone())),
+        }
+    }
+}
+
 async fn one_pass<S: Future<Output = ()> + Unpin>(
     cfg: &ReplayConfig,
     link: &mut VehicleLink,
@@ -160,24 +263,22 @@ async fn one_pass<S: Future<Output = ()> + Unpin>(
     summary: &mut ReplaySummary,
     shutdown: &mut S,
 ) -> anyhow::Result<Pass> {
-    let open_err = |e| anyhow::anyhow!("{}: {e}", cfg.path.display());
-    let mut reader = TlogReader::open(&cfg.path).map_err(open_err)?;
+    let mut source = Source::open(&cfg.path)?;
     let tx = link.sender();
     let from = cfg.from_s.unwrap_or(0.0);
     let until = cfg.until_s.unwrap_or(f64::INFINITY);
     let mut pacer = Pacer::new(cfg.speed, from)?;
-    let mut t0_us: Option<u64> = None;
+    let mut t0: Option<f64> = None;
     let mut last_rel = from;
     let mut started = false;
     let mut packet = Vec::with_capacity(280);
     let mut span = 0.0f64;
-    for item in reader.by_ref() {
-        let record = match item.with_context(|| format!("reading {}", cfg.path.display()))? {
-            TlogItem::Record(r) => r,
-            TlogItem::Corrupt { .. } => continue,
-        };
-        let t0 = *t0_us.get_or_insert(record.unix_us);
-        let rel = record.unix_us.saturating_sub(t0) as f64 * 1e-6;
+    while let Some(item) = source
+        .next()
+        .with_context(|| format!("reading {}", cfg.path.display()))?
+    {
+        let t0 = *t0.get_or_insert(item.t_s);
+        let rel = (item.t_s - t0).max(0.0);
         if rel < from {
             summary.before_from += 1;
             continue;
@@ -214,30 +315,27 @@ async fn one_pass<S: Future<Output = ()> + Unpin>(
                 }
             }
         }
-        let mut msg = record.message.clone();
-        let bytes = if !faults.is_empty() && faults.apply(rel, &mut msg) {
-            summary.faulted += 1;
-            packet.clear();
-            mavlink::write_versioned_msg(&mut packet, record.version, record.header, &msg)
-                .with_context(|| {
-                    format!(
-                        "re-encoding the faulted {} at offset {}",
-                        msg.message_name(),
-                        record.offset
-                    )
-                })?;
-            packet.clone()
-        } else {
-            record.raw
+        let name = item.message.message_name();
+        let mut msg = item.message;
+        let faulted = !faults.is_empty() && faults.apply(rel, &mut msg);
+        let bytes = match item.raw {
+            Some(raw) if !faulted => raw,
+            _ => {
+                summary.faulted += u64::from(faulted);
+                packet.clear();
+                mavlink::write_versioned_msg(&mut packet, item.version, item.header, &msg)
+                    .with_context(|| match item.offset {
+                        Some(o) => format!("re-encoding the faulted {name} at offset {o}"),
+                        None => format!("encoding {name}"),
+                    })?;
+                packet.clone()
+            }
         };
         tx.send(bytes).await?;
         summary.sent += 1;
-        *summary
-            .by_type
-            .entry(record.message.message_name().to_string())
-            .or_default() += 1;
+        *summary.by_type.entry(name.to_string()).or_default() += 1;
     }
-    summary.log = reader.stats().clone();
+    (summary.tlog, summary.dataflash) = source.stats();
     summary.span_s = summary.span_s.max(span);
     Ok(Pass::Done)
 }
@@ -245,7 +343,9 @@ async fn one_pass<S: Future<Output = ()> + Unpin>(
 /// `uavdiag replay` arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ReplayArgs {
-    /// The recorded flight (.tlog: 8-byte big-endian Unix µs + MAVLink packet).
+    /// The recorded flight: a .tlog (8-byte big-endian Unix µs + MAVLink
+    /// packet), or a DataFlash .bin or text .log (sent as the MAVLink the
+    /// vehicle would have sent).
     pub file: PathBuf,
     /// Where to send it: udpout:127.0.0.1:14550 (a daemon on udpin),
     /// tcpin:0.0.0.0:5760 (a daemon with tcpout connects), udpin:, tcpout:,
@@ -312,11 +412,18 @@ fn print_summary(path: &Path, s: &ReplaySummary) {
         s.span_s,
         s.wall_s
     );
-    let l = &s.log;
-    println!(
-        "corrupt skipped: {} stretches ({} bytes): {} bad CRC, {} unknown id, {} bad payload, {} unsupported flags, {} garbage, {} truncated",
-        l.corrupt, l.corrupt_bytes, l.bad_crc, l.unknown_id, l.bad_payload, l.unsupported_flags, l.garbage, l.truncated
-    );
+    if let Some(l) = &s.tlog {
+        println!(
+            "corrupt skipped: {} stretches ({} bytes): {} bad CRC, {} unknown id, {} bad payload, {} unsupported flags, {} garbage, {} truncated",
+            l.corrupt, l.corrupt_bytes, l.bad_crc, l.unknown_id, l.bad_payload, l.unsupported_flags, l.garbage, l.truncated
+        );
+    }
+    if let Some(d) = &s.dataflash {
+        println!(
+            "DataFlash: {} records, {} stretches skipped ({} bytes): {} garbage, {} bad formats, {} bad lines, {} truncated",
+            d.messages, d.skipped, d.skipped_bytes, d.garbage, d.bad_formats, d.bad_lines, d.truncated
+        );
+    }
     if s.before_from > 0 {
         println!("before --from: {} records not sent", s.before_from);
     }
