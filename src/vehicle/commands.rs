@@ -184,11 +184,25 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+        // A message it does not stream: refused when addressed to it; a
+        // broadcast is not refused (another component may serve it).
+        let h = ME.handle(
+            &long(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, (1, 1), 33.0, 1e5),
+            &mut t,
+        );
+        assert_eq!(ack(&h), MavResult::MAV_RESULT_DENIED);
         let h = ME.handle(
             &long(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, (0, 0), 33.0, 1e5),
             &mut t,
         );
-        assert_eq!(ack(&h), MavResult::MAV_RESULT_DENIED);
+        assert!(h.replies.is_empty(), "{:?}", h.replies);
+        assert_eq!(
+            h.command,
+            Some((
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                MavResult::MAV_RESULT_DENIED
+            ))
+        );
         let h = ME.handle(
             &long(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, (1, 1), 30.5, 1e5),
             &mut t,
