@@ -39,14 +39,21 @@ enum Command {
     Run(uavdiag::config::RunArgs),
     /// Diagnose a log offline (.tlog, .bin, .log): a timeline of diagnoses.
     Diagnose(uavdiag::diagnose::DiagnoseArgs),
-    /// Re-send a recorded .tlog with its original timing, optionally faulted.
+    /// Re-send a recorded log (.tlog, DataFlash .bin/.log) with its original timing, optionally faulted.
     Replay(uavdiag::vehicle::replay::ReplayArgs),
+    /// See it work: a simulated vehicle and the daemon on loopback, faults injected, scored.
+    Demo(uavdiag::vehicle::demo_cli::DemoArgs),
 }
 
 fn main() -> ExitCode {
     uavdiag::alloc_tuning::keep_large_allocations();
-    uavdiag::logging::init();
     let cli = Cli::parse();
+    // The demo prints its own timeline: its parts log only warnings unless
+    // RUST_LOG says otherwise (set before any thread exists).
+    if matches!(cli.command, Command::Demo(_)) && std::env::var_os("RUST_LOG").is_none() {
+        std::env::set_var("RUST_LOG", "warn");
+    }
+    uavdiag::logging::init();
     let result = match cli.command {
         Command::Plot(args) => uavdiag::plot::run_cli(args),
         Command::Status(args) => uavdiag::diagnosis::client::run_cli(args),
@@ -59,6 +66,7 @@ fn main() -> ExitCode {
         Command::Run(args) => uavdiag::daemon::run_cli(args),
         Command::Diagnose(args) => uavdiag::diagnose::run_cli(args),
         Command::Replay(args) => uavdiag::vehicle::replay::run_cli(args),
+        Command::Demo(args) => uavdiag::vehicle::demo_cli::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

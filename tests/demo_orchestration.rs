@@ -3,7 +3,7 @@
 //! daemon's own parts (link, stream requester, extraction and resampling,
 //! STATUSTEXT) and a plain rule instead of the network: a roll-rate gyro that
 //! reads exactly zero for a second is DAMAGE. It proves the plumbing, not
-//! the model: `demo_daemon.rs` runs the real daemon.
+//! the model: `demo_real_daemon.rs` runs the real daemon.
 
 mod vehicle_common;
 
@@ -98,6 +98,8 @@ fn plan() -> DemoPlan {
     let mut p = DemoPlan::new(2, 20.0);
     p.sim.duration_s = 70.0;
     p.faults = vec!["roll_rate:damage@35+10".parse().unwrap()];
+    // The stand-in does not answer status requests.
+    p.status_timeout = None;
     p
 }
 

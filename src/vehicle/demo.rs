@@ -1,25 +1,26 @@
-//! `uavdiag demo`: the simulated vehicle and the daemon together in one
+//! `uavdiag demo`: the simulated vehicle and a daemon together in one
 //! process, on real UDP sockets on 127.0.0.1 (the daemon on `udpin`, as on a
 //! companion computer; the vehicle on `udpout` to it, as ArduPilot's
-//! `--out`). A flight in accelerated time with one fault of each kind
-//! ([`demo_score::schedule`]), the daemon's STATUSTEXT printed as a ground
-//! station shows it, with vehicle time and onset → detection latency, and a
-//! summary table at the end. The demo passes only if every fault is
-//! diagnosed with the right class and nothing else is alarmed.
+//! `--out`). A flight in accelerated time with faults injected one after
+//! another ([`demo_score::schedule`]), what the daemon sends back printed
+//! live as a ground station shows it ([`Timeline`]), then the daemon asked
+//! for its status as `uavdiag status` does, and a score table. The daemon
+//! is pluggable (the CLI runs the real one, [`crate::daemon::run`]).
 
 use std::future::Future;
 use std::io::Write;
-use std::path::PathBuf;
 use std::pin::Pin;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity};
 use tokio::sync::{mpsc, oneshot, watch};
 
-use super::demo_score::{self, Announcement, Report, Score};
+use super::demo_score::{self, Announcement, Score};
+use super::demo_timeline::Timeline;
 use super::link::VehicleLink;
 use super::sim_vehicle::{self, SimRunSummary, SimVehicleConfig, VehicleObserver};
+use crate::diagnosis::client;
+use crate::diagnosis::status::StatusReport;
 use crate::faults::FaultSpec;
 use crate::sim::{Profile, SimConfig};
 
@@ -30,6 +31,8 @@ pub type Shutdown = Pin<Box<dyn Future<Output = ()> + Send>>;
 const TAIL: Duration = Duration::from_millis(500);
 /// How long the daemon may take to stop.
 const STOP_TIMEOUT: Duration = Duration::from_secs(10);
+/// The daemon's component id (config `link.component_id`'s default).
+const DAEMON_COMPONENT: u8 = 191;
 
 /// The demo's flight, faults and how it is judged.
 #[derive(Debug, Clone)]
@@ -44,6 +47,11 @@ pub struct DemoPlan {
     pub prefix: String,
     /// The daemon's tick (Hz), for the drift's slope.
     pub tick_hz: f64,
+    /// Print the daemon's NAMED_VALUE diagnosis this often (flight s; 0: never).
+    pub values_every_s: f64,
+    /// Ask the daemon for its status after the flight, waiting this long
+    /// (None: don't ask — a stand-in daemon would not answer).
+    pub status_timeout: Option<Duration>,
 }
 
 impl DemoPlan {
@@ -64,6 +72,8 @@ impl DemoPlan {
             memory_s: 15.0,
             prefix: "uavdiag".to_string(),
             tick_hz: 10.0,
+            values_every_s: 10.0,
+            status_timeout: Some(Duration::from_secs(3)),
         }
     }
 }
@@ -74,6 +84,9 @@ pub struct DemoReport {
     pub score: Score,
     pub announcements: Vec<Announcement>,
     pub vehicle: SimRunSummary,
+    /// The daemon's answer to a status request after the flight, or why
+    /// there is none (None: not asked).
+    pub status: Option<Result<StatusReport, String>>,
     pub wall_s: f64,
 }
 
@@ -82,12 +95,6 @@ pub struct DemoReport {
 fn free_udp_port() -> anyhow::Result<u16> {
     let s = std::net::UdpSocket::bind("127.0.0.1:0").context("binding 127.0.0.1:0")?;
     Ok(s.local_addr()?.port())
-}
-
-fn severity_name(s: MavSeverity) -> String {
-    format!("{s:?}")
-        .trim_start_matches("MAV_SEVERITY_")
-        .to_string()
 }
 
 /// Runs the demo with `diagnoser` as the daemon: it is given the connection
@@ -156,12 +163,12 @@ where
         let _ = vehicle_stop.await;
     }));
 
-    let mut printer = Printer {
-        plan,
-        announcements: Vec::new(),
-        next_marker: 0,
-        markers: markers(&plan.faults),
-    };
+    let mut timeline = Timeline::new(
+        &plan.faults,
+        &plan.prefix,
+        plan.memory_s,
+        plan.values_every_s,
+    );
     let vehicle_result = loop {
         tokio::select! {
             r = &mut vehicle => break r,
@@ -175,10 +182,14 @@ where
                     Err(e) => Err(anyhow::anyhow!("the daemon task failed: {e}")),
                 };
             }
-            Some(h) = heard.recv() => printer.heard(out, h.flight_s, &h.message)?,
+            Some(h) = heard.recv() => {
+                // Injections up to now first, so the lines stay in time order.
+                timeline.clock(out, h.flight_s, flight_s)?;
+                timeline.heard(out, h.flight_s, &h.header, &h.message)?;
+            }
             Ok(()) = clock.changed() => {
                 let t = *clock.borrow_and_update();
-                printer.clock(out, t)?;
+                timeline.clock(out, t, flight_s)?;
             }
         }
     };
@@ -193,16 +204,32 @@ where
             return Err(anyhow::anyhow!("the vehicle task failed: {e}"));
         }
     };
-    printer.clock(out, f64::INFINITY)?;
-    // The vehicle is silent now; what the daemon still sends is its last word.
+    timeline.clock(out, f64::INFINITY, flight_s)?;
+    // Messages already on their way still count.
     let tail = tokio::time::sleep(TAIL);
     tokio::pin!(tail);
     loop {
         tokio::select! {
             _ = &mut tail => break,
-            Some(h) = heard.recv() => printer.heard(out, h.flight_s, &h.message)?,
+            Some(h) = heard.recv() => timeline.heard(out, h.flight_s, &h.header, &h.message)?,
         }
     }
+    let daemon_heard = timeline.daemon_heard();
+    let announcements = timeline.into_announcements();
+    // Asked the way a ground station asks (`uavdiag status`), while the
+    // daemon still runs: how its inference kept up.
+    let status = match plan.status_timeout {
+        Some(timeout) => Some(
+            client::query(
+                &format!("udpout:127.0.0.1:{port}"),
+                timeout,
+                (0, DAEMON_COMPONENT),
+            )
+            .await
+            .map_err(|e| e.to_string()),
+        ),
+        None => None,
+    };
     let _ = stop_daemon.send(());
     match tokio::time::timeout(STOP_TIMEOUT, daemon).await {
         Ok(Ok(Ok(()))) => {}
@@ -210,12 +237,24 @@ where
         Ok(Err(e)) => anyhow::bail!("the daemon task failed: {e}"),
         Err(_) => anyhow::bail!("the daemon did not stop within {STOP_TIMEOUT:?}"),
     }
-    let score = demo_score::score(&plan.faults, &printer.announcements, plan.memory_s);
+    if !daemon_heard {
+        anyhow::bail!(
+            "nothing was heard from the daemon during the {flight_s:.0} s flight: \
+             the link between them did not work"
+        );
+    }
+    let mut score = demo_score::score(&plan.faults, &announcements, plan.memory_s);
+    score.healthy_watched_s = Some(demo_score::healthy_watched_s(
+        &plan.faults,
+        &announcements,
+        plan.memory_s,
+        vehicle_summary.flight_s,
+    ));
     writeln!(
         out,
-        "\nflight over: {:.0} s flown in {:.1} s; vehicle sent {} messages ({} faulted), heard {}",
+        "\nflight over: {:.0} s flown in {:.1} s; vehicle sent {} messages ({} faulted), heard {} from the daemon",
         vehicle_summary.flight_s,
-        wall0.elapsed().as_secs_f64(),
+        vehicle_summary.wall_s,
         vehicle_summary.sent.values().sum::<u64>(),
         vehicle_summary.faulted,
         vehicle_summary.link.received
@@ -223,117 +262,26 @@ where
     for (c, n) in &vehicle_summary.commands {
         writeln!(out, "  daemon asked: {c} ×{n}")?;
     }
+    match &status {
+        Some(Ok(r)) => {
+            writeln!(
+                out,
+                "\nthe daemon's status after the flight (as `uavdiag status` shows it):"
+            )?;
+            for line in r.render().lines() {
+                writeln!(out, "  {line}")?;
+            }
+        }
+        Some(Err(e)) => writeln!(out, "\nthe daemon's status after the flight: {e}")?,
+        None => {}
+    }
     writeln!(out)?;
     write!(out, "{}", demo_score::table(&score))?;
     Ok(DemoReport {
         score,
-        announcements: printer.announcements,
+        announcements,
         vehicle: vehicle_summary,
+        status,
         wall_s: wall0.elapsed().as_secs_f64(),
     })
-}
-
-/// Onsets and ends in time order: (time, fault index, is onset).
-fn markers(faults: &[FaultSpec]) -> Vec<(f64, usize, bool)> {
-    let mut m: Vec<(f64, usize, bool)> = faults
-        .iter()
-        .enumerate()
-        .flat_map(|(i, f)| [(f.onset_s, i, true), (f.end_s(), i, false)])
-        .collect();
-    m.sort_by(|a, b| a.0.total_cmp(&b.0));
-    m
-}
-
-struct Printer<'a> {
-    plan: &'a DemoPlan,
-    announcements: Vec<Announcement>,
-    markers: Vec<(f64, usize, bool)>,
-    next_marker: usize,
-}
-
-impl Printer<'_> {
-    /// Vehicle time has reached `t`: announce the injections it passed.
-    fn clock(&mut self, out: &mut (dyn Write + Send), t: f64) -> std::io::Result<()> {
-        while let Some(&(tm, i, onset)) = self.markers.get(self.next_marker) {
-            if tm > t || tm > self.plan.sim.duration_s {
-                break;
-            }
-            self.next_marker += 1;
-            let f = &self.plan.faults[i];
-            if onset {
-                writeln!(
-                    out,
-                    "[{tm:6.1} s] >>> injecting {} on {} (until {:.0} s)",
-                    f.class,
-                    f.var,
-                    f.end_s()
-                )?;
-            } else {
-                writeln!(
-                    out,
-                    "[{tm:6.1} s] <<< {} {} removed: {} healthy again",
-                    f.class, f.var, f.var
-                )?;
-            }
-        }
-        Ok(())
-    }
-
-    fn heard(
-        &mut self,
-        out: &mut (dyn Write + Send),
-        t: f64,
-        msg: &MavMessage,
-    ) -> std::io::Result<()> {
-        let MavMessage::STATUSTEXT(s) = msg else {
-            return Ok(());
-        };
-        let text = String::from_utf8_lossy(&s.text[..])
-            .trim_end_matches('\0')
-            .to_string();
-        let Some(a) = demo_score::parse(&self.plan.prefix, t, s.severity, &text) else {
-            return Ok(());
-        };
-        // Injections up to now first, so the lines stay in time order.
-        self.clock(out, t)?;
-        let note = match &a.report {
-            Report::Fault { .. } => match self
-                .plan
-                .faults
-                .iter()
-                .find(|f| t >= f.onset_s && t < f.end_s() + self.plan.memory_s)
-            {
-                Some(f) => format!(
-                    "   ← {} {} injected at {:.0} s: +{:.1} s",
-                    f.class,
-                    f.var,
-                    f.onset_s,
-                    t - f.onset_s
-                ),
-                None => "   ← no fault injected: FALSE ALARM".to_string(),
-            },
-            _ => String::new(),
-        };
-        writeln!(
-            out,
-            "[{t:6.1} s] {:<8} {text}{note}",
-            severity_name(a.severity)
-        )?;
-        self.announcements.push(a);
-        Ok(())
-    }
-}
-
-/// `uavdiag demo` arguments.
-#[derive(Debug, Clone, clap::Args)]
-pub struct DemoArgs {
-    /// Seed of the simulated flight (airframe, wind, pilot, mission, noise).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Vehicle time per wall-clock time (10: the 450 s flight takes about 45 s).
-    #[arg(long, default_value_t = 10.0)]
-    pub speed: f64,
-    /// Weights file of the daemon's model.
-    #[arg(long, value_name = "PATH", default_value = "models/stdgcn.safetensors")]
-    pub model: PathBuf,
 }

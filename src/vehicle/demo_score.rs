@@ -49,6 +49,20 @@ pub fn schedule() -> Vec<FaultSpec> {
         .collect()
 }
 
+/// The faults of [`schedule`] that fit in a flight of `flight_s`: each
+/// needs a healthy stretch after it (the daemon clears, the vehicle lands).
+pub fn schedule_for(flight_s: f64) -> Vec<FaultSpec> {
+    schedule()
+        .into_iter()
+        .filter(|f| f.end_s() + HEALTHY_S <= flight_s)
+        .collect()
+}
+
+/// The shortest flight [`schedule_for`] fits a fault in.
+pub fn shortest_flight_s() -> f64 {
+    FIRST_ONSET_S + FAULT_S + HEALTHY_S
+}
+
 /// What one STATUSTEXT of the daemon says.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Report {
@@ -152,6 +166,9 @@ pub struct Score {
     pub false_alarms: Vec<FalseAlarm>,
     /// Stale reports (telemetry stopped): shown, not scored.
     pub stale: Vec<Announcement>,
+    /// Healthy flight the daemon was diagnosing ([`healthy_watched_s`]):
+    /// what "no false alarm" is worth.
+    pub healthy_watched_s: Option<f64>,
 }
 
 impl Score {
@@ -251,7 +268,56 @@ pub fn score(faults: &[FaultSpec], announcements: &[Announcement], memory_s: f64
         outcomes,
         false_alarms,
         stale,
+        healthy_watched_s: None,
     }
+}
+
+/// Seconds of flight, up to `end_s`, in which the daemon was diagnosing (it
+/// had said healthy or a fault, and not since gone back to warming up, idle
+/// or stale) outside every fault's span extended by `memory_s`.
+pub fn healthy_watched_s(
+    faults: &[FaultSpec],
+    announcements: &[Announcement],
+    memory_s: f64,
+    end_s: f64,
+) -> f64 {
+    let mut ann: Vec<&Announcement> = announcements.iter().collect();
+    ann.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    let mut watched = Vec::new();
+    let mut since: Option<f64> = None;
+    for a in ann {
+        match a.report {
+            Report::Healthy | Report::Fault { .. } => {
+                since.get_or_insert(a.t_s);
+            }
+            Report::Stale | Report::Other => {
+                if let Some(s) = since.take() {
+                    watched.push((s, a.t_s));
+                }
+            }
+        }
+    }
+    if let Some(s) = since {
+        watched.push((s, end_s));
+    }
+    let mut spans: Vec<(f64, f64)> = faults
+        .iter()
+        .map(|f| (f.onset_s, f.end_s() + memory_s))
+        .collect();
+    spans.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let overlap = |(a0, a1): (f64, f64), (b0, b1): (f64, f64)| (a1.min(b1) - a0.max(b0)).max(0.0);
+    // Merged, so that overlapping spans are not subtracted twice.
+    let mut merged: Vec<(f64, f64)> = Vec::new();
+    for sp in spans {
+        match merged.last_mut() {
+            Some(last) if sp.0 <= last.1 => last.1 = last.1.max(sp.1),
+            _ => merged.push(sp),
+        }
+    }
+    watched
+        .iter()
+        .map(|&w| (w.1 - w.0).max(0.0) - merged.iter().map(|&m| overlap(w, m)).sum::<f64>())
+        .sum()
 }
 
 /// The summary table the demo ends with.
@@ -289,10 +355,13 @@ pub fn table(s: &Score) -> String {
             i + 1
         );
     }
+    let watched = s.healthy_watched_s.map_or(String::new(), |w| {
+        format!(" in {w:.0} s of healthy flight under diagnosis")
+    });
     if s.false_alarms.is_empty() {
-        let _ = writeln!(out, "false alarms: none");
+        let _ = writeln!(out, "false alarms: none{watched}");
     } else {
-        let _ = writeln!(out, "false alarms: {}", s.false_alarms.len());
+        let _ = writeln!(out, "false alarms: {}{watched}", s.false_alarms.len());
         for f in &s.false_alarms {
             let _ = writeln!(out, "  at {:.1} s: {}", f.t_s, f.what);
         }
@@ -339,6 +408,17 @@ mod tests {
             assert!(w[1].onset_s - w[0].end_s() >= HEALTHY_S - 1e-9);
         }
         assert!(s.last().unwrap().end_s() + HEALTHY_S < FLIGHT_S);
+    }
+
+    #[test]
+    fn a_shorter_flight_keeps_the_faults_that_fit() {
+        assert_eq!(schedule_for(FLIGHT_S), schedule());
+        assert!(schedule_for(shortest_flight_s() - 1.0).is_empty());
+        let one = schedule_for(shortest_flight_s());
+        assert_eq!(one, schedule()[..1].to_vec());
+        let three = schedule_for(300.0);
+        assert_eq!(three.len(), 3);
+        assert!(three.iter().all(|f| f.end_s() + HEALTHY_S <= 300.0));
     }
 
     #[test]
@@ -395,6 +475,26 @@ mod tests {
         assert_eq!(s.outcomes[1].then, vec![(FaultClass::Bias, Var::Az)]);
         assert_eq!(s.outcomes[1].cleared_s, Some(165.0));
         assert!(table(&s).contains("PASS"));
+    }
+
+    #[test]
+    fn healthy_time_counts_only_while_diagnosing_outside_the_faults() {
+        let a = [
+            ann(10.0, "uavdiag: armed, warming up"),
+            ann(20.0, "uavdiag: healthy"),
+            ann(62.0, "uavdiag: DAMAGE roll_rate 99%"),
+            ann(97.0, "uavdiag: healthy again"),
+            ann(120.0, "uavdiag: telemetry stale (no RAW_IMU)"),
+            ann(125.0, "uavdiag: telemetry back, warming up"),
+            ann(140.0, "uavdiag: healthy"),
+        ];
+        // Diagnosing 20–120 and 140–200; spans 60–105 and 130–175.
+        let w = healthy_watched_s(&two(), &a, 15.0, 200.0);
+        assert!((w - ((100.0 - 45.0) + (60.0 - 35.0))).abs() < 1e-9, "{w}");
+        assert_eq!(healthy_watched_s(&two(), &a[..1], 15.0, 200.0), 0.0);
+        let mut s = score(&two(), &a, 15.0);
+        s.healthy_watched_s = Some(w);
+        assert!(table(&s).contains("false alarms: none in 80 s of healthy flight under diagnosis"));
     }
 
     #[test]

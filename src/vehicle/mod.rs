@@ -12,15 +12,18 @@
 //!   variable, in SI units, re-encoded in the message's units;
 //!   [`healthy_std`] the std(x) they scale with.
 //! - [`demo`]: `uavdiag demo`, vehicle and daemon in one process, faults
-//!   injected one after another, the daemon's STATUSTEXT printed live and
-//!   scored ([`demo_score`]).
+//!   injected one after another, what the daemon sends printed live
+//!   ([`demo_timeline`]) and scored ([`demo_score`]); [`demo_cli`] runs it
+//!   with the real daemon.
 //! - [`link`]: the vehicle's end of a connection; [`pacer`]: vehicle time
 //!   against wall-clock time.
 
 pub mod commands;
 pub mod dataflash_mavlink;
 pub mod demo;
+pub mod demo_cli;
 pub mod demo_score;
+pub mod demo_timeline;
 pub mod field_faults;
 pub mod healthy_std;
 pub mod link;
