@@ -66,8 +66,8 @@ fn no_model_help(path: &Path) -> String {
     format!(
         "the demo's daemon needs a trained model and {} does not exist. Train one with\n  \
          cargo run --release -- train --out {}\n\
-         (the shipped recipe), or a quick throwaway for a first look (a few minutes, \
-         diagnoses poorly):\n  \
+         (the shipped recipe), or a smaller throwaway for a first look (it diagnoses \
+         poorly; 31 min measured on two busy cores):\n  \
          cargo run --release -- train --flights 6 --duration 120 --epochs 2 --quiet --out /tmp/demo.safetensors\n  \
          cargo run --release -- demo --model /tmp/demo.safetensors",
         path.display(),
