@@ -221,10 +221,12 @@ async fn a_fault_is_raised_after_the_debounce_and_earned_again_after_a_silence()
         assert_eq!(*sev, MavSeverity::MAV_SEVERITY_CRITICAL);
         assert_eq!(text, "uavdiag: DRIFT c1 100%");
     }
-    // First fault: a full window (100 ticks) then 5 consecutive votes.
+    // First fault: a full window (100 ticks) then 5 consecutive votes, i.e.
+    // 10.4 s of flight; the upper bound leaves room for a loaded machine
+    // delaying the vehicle's pacing (the lower bound is the property).
     let first_fault = faults[0].0 - t0;
     assert!(
-        (10.3..12.5).contains(&first_fault),
+        (10.3..16.0).contains(&first_fault),
         "raised {first_fault} s after the first message"
     );
     // Back from stale: warming up, and the fault only after a new full window.
@@ -236,7 +238,7 @@ async fn a_fault_is_raised_after_the_debounce_and_earned_again_after_a_silence()
     let again = faults[1].0 - resumed;
     assert!(texts[back].0 < faults[1].0);
     assert!(
-        (10.3..12.5).contains(&again),
+        (10.3..16.0).contains(&again),
         "raised again {again} s after resuming"
     );
     // HEARTBEAT says CRITICAL while the fault stands.

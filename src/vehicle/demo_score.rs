@@ -356,7 +356,7 @@ pub fn table(s: &Score) -> String {
         );
     }
     let watched = s.healthy_watched_s.map_or(String::new(), |w| {
-        format!(" in {w:.0} s of healthy flight under diagnosis")
+        format!(" in {:.0} s of healthy flight under diagnosis", w.max(0.0))
     });
     if s.false_alarms.is_empty() {
         let _ = writeln!(out, "false alarms: none{watched}");
