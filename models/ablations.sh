@@ -22,7 +22,8 @@ BIN=target/release/uavdiag
 mkdir -p "$OUT"
 
 variants=("stdgcn:" "non-a:--no-graph" "no-diff:--no-difference")
-datasets=("manual:1000" "mission:2000" "mixed:3000")
+# DATASETS="manual:1000" runs one dataset (e.g. several in parallel).
+read -r -a datasets <<< "${DATASETS:-manual:1000 mission:2000 mixed:3000}"
 
 row() { # dataset variant json
   python3 -c 'import json,sys; m=json.load(open(sys.argv[1]))["metrics"]; print(f"{100*m[\"accuracy\"]:.2f}")' "$1"
