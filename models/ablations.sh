@@ -25,8 +25,8 @@ variants=("stdgcn:" "non-a:--no-graph" "no-diff:--no-difference")
 # DATASETS="manual:1000" runs one dataset (e.g. several in parallel).
 read -r -a datasets <<< "${DATASETS:-manual:1000 mission:2000 mixed:3000}"
 
-row() { # dataset variant json
-  python3 -c 'import json,sys; m=json.load(open(sys.argv[1]))["metrics"]; print(f"{100*m[\"accuracy\"]:.2f}")' "$1"
+row() { # eval json -> accuracy in %
+  python3 -c 'import json,sys; m=json.load(open(sys.argv[1]))["metrics"]; print("%.2f" % (100 * m["accuracy"]))' "$1"
 }
 
 for d in "${datasets[@]}"; do
