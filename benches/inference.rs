@@ -11,11 +11,11 @@
 //! UAVDIAG_BENCH_FULL_STEPS (default 300), UAVDIAG_BENCH_STREAM_STEPS
 //! (default 3000). RAYON_NUM_THREADS defaults to 1 here, as in the daemon.
 
+#[path = "../tests/stream_common/counting_alloc.rs"]
+mod counting_alloc;
 #[path = "../tests/stream_common/mod.rs"]
 mod stream_common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
@@ -34,43 +34,9 @@ const CHECK_STARTS: [usize; 3] = [0, 37, 250];
 const TOLERANCE: f32 = 1e-4;
 const CHILD_FLAG: &str = "--full-forward-child";
 
-// Counting allocator: allocator calls on this thread while COUNTING is on.
-struct Counting;
-
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    static COUNT: Cell<u64> = const { Cell::new(0) };
-}
-
-fn note() {
-    let _ = COUNTING.try_with(|on| {
-        if on.get() {
-            let _ = COUNT.try_with(|c| c.set(c.get() + 1));
-        }
-    });
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        note();
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
+// Allocator calls of the streaming step are counted (target: none).
 #[global_allocator]
-static ALLOCATOR: Counting = Counting;
+static ALLOCATOR: counting_alloc::Counting = counting_alloc::Counting;
 
 fn env_usize(name: &str, default: usize) -> Result<usize> {
     match std::env::var(name) {
@@ -393,14 +359,8 @@ fn main() -> Result<()> {
     for r in 0..ROUNDS {
         for x in &flight[stream_warmup + r * stream_round..][..stream_round] {
             // Counting only the step itself, not the recording of its time.
-            let out = stream_times.time(|| {
-                COUNT.with(|c| c.set(0));
-                COUNTING.with(|on| on.set(true));
-                let out = stream.push(x);
-                COUNTING.with(|on| on.set(false));
-                out
-            });
-            allocations += COUNT.with(|c| c.get());
+            let (out, n) = stream_times.time(|| counting_alloc::counted(|| stream.push(x)));
+            allocations += n;
             ensure!(matches!(out, Ok(Some(_))), "streaming step gave {out:?}");
         }
         let from = &flight[r * full_round..];
