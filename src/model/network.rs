@@ -171,6 +171,18 @@ mod tests {
     use crate::model::TemporalPadding;
     use candle_nn::VarMap;
 
+    /// A freshly initialised network of `cfg` on the association graph.
+    fn random_model(cfg: &ModelConfig) -> Stdgcn {
+        let dev = Device::Cpu;
+        let vm = VarMap::new();
+        Stdgcn::new(
+            cfg,
+            &a_hat(true, &dev).unwrap(),
+            VarBuilder::from_varmap(&vm, DType::F32, &dev),
+        )
+        .unwrap()
+    }
+
     fn stages(model: &Stdgcn, x: &Tensor) -> Vec<(String, Tensor)> {
         let mut out = Vec::new();
         model
@@ -195,13 +207,7 @@ mod tests {
                 yaw_level,
                 ..Default::default()
             };
-            let vm = VarMap::new();
-            let model = Stdgcn::new(
-                &cfg,
-                &a_hat(true, &dev).unwrap(),
-                VarBuilder::from_varmap(&vm, DType::F32, &dev),
-            )
-            .unwrap();
+            let model = random_model(&cfg);
             let x = Tensor::randn(0f32, 1., (2, 100, 16), &dev).unwrap();
             let mut offset = vec![0f32; 16];
             offset[crate::variables::Var::Yaw.index()] = 3.0;
@@ -241,13 +247,7 @@ mod tests {
                 use_difference,
                 ..Default::default()
             };
-            let vm = VarMap::new();
-            let model = Stdgcn::new(
-                &cfg,
-                &a_hat(true, &dev).unwrap(),
-                VarBuilder::from_varmap(&vm, DType::F32, &dev),
-            )
-            .unwrap();
+            let model = random_model(&cfg);
             let series = Tensor::randn(0f32, 1., (1, 101, 16), &dev).unwrap();
             let a = stages(&model, &series.narrow(1, 0, 100).unwrap());
             let b = stages(&model, &series.narrow(1, 1, 100).unwrap());
@@ -271,13 +271,7 @@ mod tests {
     fn wrong_input_shape_is_an_error() {
         let dev = Device::Cpu;
         let cfg = ModelConfig::default();
-        let vm = VarMap::new();
-        let model = Stdgcn::new(
-            &cfg,
-            &a_hat(true, &dev).unwrap(),
-            VarBuilder::from_varmap(&vm, DType::F32, &dev),
-        )
-        .unwrap();
+        let model = random_model(&cfg);
         for shape in [vec![1, 99, 16], vec![1, 100, 15], vec![100, 16]] {
             let x = Tensor::zeros(shape.clone(), DType::F32, &dev).unwrap();
             let e = model.forward_t(&x, false).unwrap_err().to_string();
@@ -287,6 +281,7 @@ mod tests {
             );
         }
         let bad_a = Tensor::eye(15, DType::F32, &dev).unwrap();
+        let vm = VarMap::new();
         assert!(Stdgcn::new(&cfg, &bad_a, VarBuilder::from_varmap(&vm, DType::F32, &dev)).is_err());
     }
 }
