@@ -18,8 +18,9 @@ use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
 use std::sync::{Arc, Mutex};
 
-use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, COMMAND_LONG_DATA};
+use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
+use uavdiag::diagnosis::client;
 use uavdiag::diagnosis::status::StatusReport;
 use uavdiag::model::{a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn, TemporalPadding};
 use uavdiag::sim::{fly, Profile, SimConfig};
@@ -187,16 +188,10 @@ fn session(uavdiag: &Path, model: &Path, engine: &str, seconds: f64, label: &'st
 /// status` does) and returns the reply's `st_*` values, waiting up to 3 s.
 fn query_status(stream: &mut TcpStream, heard: &Mutex<Vec<u8>>) -> StatusReport {
     let mark = heard.lock().unwrap().len();
-    let req = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        target_system: 0,
-        target_component: 191,
-        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
-        param1: 390.0,
-        ..Default::default()
-    });
+    let req = client::status_request((0, 191), 0);
     let gcs = MavHeader {
-        system_id: 255,
-        component_id: 190,
+        system_id: u32::from(client::GCS_IDS.0),
+        component_id: client::GCS_IDS.1,
         sequence: 0,
     };
     let mut frame = Vec::new();

@@ -57,7 +57,9 @@ pub enum QueryError {
     },
 }
 
-fn request(target: (u8, u8), confirmation: u8) -> MavMessage {
+/// The request a ground station sends for ONBOARD_COMPUTER_STATUS
+/// (MAV_CMD_REQUEST_MESSAGE), to `target` (system 0 = any).
+pub fn status_request(target: (u8, u8), confirmation: u8) -> MavMessage {
     MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
         target_system: target.0,
         target_component: target.1,
@@ -117,7 +119,9 @@ pub async fn query(
         }
         if report.ack.is_none() && now >= next_send {
             // A failed send is retried on the next round; the deadline bounds it.
-            let _ = conn.send(&header, &request(target, confirmation)).await;
+            let _ = conn
+                .send(&header, &status_request(target, confirmation))
+                .await;
             confirmation = confirmation.saturating_add(1);
             next_send = now + RESEND_EVERY;
         }
@@ -204,7 +208,7 @@ mod tests {
 
     #[test]
     fn the_request_is_what_a_gcs_sends() {
-        let MavMessage::COMMAND_LONG(c) = request((0, 191), 2) else {
+        let MavMessage::COMMAND_LONG(c) = status_request((0, 191), 2) else {
             unreachable!()
         };
         assert_eq!(c.command, MavCmd::MAV_CMD_REQUEST_MESSAGE);

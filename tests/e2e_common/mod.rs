@@ -13,7 +13,7 @@ use std::time::Duration;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavMessage, MavResult, MavSeverity, MavState, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
+    MavCmd, MavMessage, MavResult, MavSeverity, MavState, COMMAND_ACK_DATA,
 };
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
 use tokio::net::UdpSocket;
@@ -22,6 +22,7 @@ use tokio::time::Instant;
 
 use uavdiag::classes::FaultClass;
 use uavdiag::config::{Config, SystemId};
+use uavdiag::diagnosis::client;
 use uavdiag::diagnosis::status::StatusReport;
 use uavdiag::faults::{FaultSpec, FaultState};
 use uavdiag::model::{a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn};
@@ -582,16 +583,10 @@ impl Vehicle {
     /// 255, component 190) and gathers the reply burst.
     pub async fn query_status(&self) -> StatusReport {
         let mark = self.heard_len();
-        let req = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            target_system: 0,
-            target_component: 191,
-            command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            param1: 390.0,
-            ..Default::default()
-        });
+        let req = client::status_request((0, 191), 0);
         let gcs = MavHeader {
-            system_id: 255,
-            component_id: 190,
+            system_id: u32::from(client::GCS_IDS.0),
+            component_id: client::GCS_IDS.1,
             sequence: 0,
         };
         self.send_as(gcs, &req).await;
