@@ -277,7 +277,7 @@ fn tiny_damage_model(path: &std::path::Path) {
         ..ModelConfig::default()
     };
     let cfg = TrainConfig {
-        epochs: 4,
+        epochs: 8,
         batch_size: 8,
         learning_rate: 1e-2,
         patience: 0,
