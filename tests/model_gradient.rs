@@ -52,6 +52,18 @@ fn check(cfg: &ModelConfig) {
             .unwrap()
             .to_scalar::<f32>()
             .unwrap();
+        if name == "head.node.bias" {
+            // One bias shared by all 16 node logits: the softmax over nodes
+            // is invariant to it, so its exact gradient is 0 and what the
+            // backward pass gives is rounding (it was sometimes exactly 0).
+            // The parameter is useless; dropping it needs a new weights
+            // layout and a retrain (see models/README.md).
+            assert!(
+                norm.is_finite() && norm < 1e-5,
+                "{cfg:?}: gradient of {name} is {norm}, expected 0"
+            );
+            continue;
+        }
         assert!(
             norm > 0.0 && norm.is_finite(),
             "{cfg:?}: gradient of {name} is {norm}"
