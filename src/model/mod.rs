@@ -28,6 +28,7 @@ pub mod graph_conv;
 pub mod head;
 pub mod info;
 pub mod network;
+mod seeded_init;
 pub mod stgcm;
 pub mod weights;
 
@@ -44,6 +45,7 @@ pub use config::{ModelConfig, TemporalPadding};
 pub use diagnoser::Diagnoser;
 pub use error::ModelError;
 pub use network::{a_hat, Stdgcn};
+pub use seeded_init::seeded_var_builder;
 pub use stream::StreamingStdgcn;
 pub use stream_error::StreamError;
 pub use weights::{save, ModelMeta, Provenance};
