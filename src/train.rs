@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use candle_core::{DType, Device, Tensor, D};
-use candle_nn::{loss, AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use candle_nn::{loss, AdamW, Optimizer, ParamsAdamW, VarMap};
 use indicatif::ProgressBar;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -84,14 +84,26 @@ impl Trained {
     }
 }
 
-/// Per-variable mean and standard deviation of the training windows, after
-/// the preprocessing the model applies (yaw relative to the window start).
+/// Per-variable mean and standard deviation of the healthy training windows,
+/// after the preprocessing the model applies (yaw relative to the window
+/// start). Faulty windows are left out: the zeros of *damage* and the offsets
+/// of *bias* would widen the spread and squeeze healthy variation. Only when
+/// there is no healthy window (paper protocol, random split) all are used.
 pub fn fit_normalization(ds: &Dataset, train: &[Example]) -> ([f32; N_VARS], [f32; N_VARS]) {
+    let healthy: Vec<&Example> = train
+        .iter()
+        .filter(|e| e.class == FaultClass::Healthy)
+        .collect();
+    let fitted: Vec<&Example> = if healthy.is_empty() {
+        train.iter().collect()
+    } else {
+        healthy
+    };
     let yaw = Var::Yaw.index();
     let mut sum = [0f64; N_VARS];
     let mut sq = [0f64; N_VARS];
     let mut n = 0f64;
-    for e in train {
+    for e in fitted {
         let w = ds.window_of(e);
         let yaw0 = w[0][yaw];
         for s in w {
@@ -135,10 +147,9 @@ pub fn train(
     let (mean, std) = fit_normalization(ds, train);
     let mut meta = ModelMeta::new(model_cfg.clone(), mean, std, rate_hz, provenance);
     let varmap = VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+    let vb = model::seeded_var_builder(&varmap, cfg.seed, DType::F32, &device);
     let adj = model::a_hat(model_cfg.use_graph, &device)?;
     let net = Stdgcn::new(model_cfg, &adj, vb)?;
-    reseed(&varmap, cfg.seed)?;
     let mut opt = AdamW::new(
         varmap.all_vars(),
         ParamsAdamW {
@@ -248,36 +259,6 @@ pub fn train(
         best_epoch: best.1,
         seconds: started.elapsed().as_secs_f64(),
     })
-}
-
-/// Candle's CPU generator cannot be seeded, so redraw every randomly
-/// initialised parameter from a seeded generator, uniform over the same range
-/// (its largest magnitude approximates the initialiser's bound). Constant
-/// initialisations (batch-norm scales and shifts, running statistics) stay.
-fn reseed(varmap: &VarMap, seed: u64) -> Result<()> {
-    use rand::Rng;
-    let data = varmap.data().lock().expect("varmap lock");
-    let mut names: Vec<&String> = data.keys().collect();
-    names.sort();
-    let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed_0f57_d6c0);
-    for name in names {
-        let var = &data[name];
-        let values = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
-        let (lo, hi) = values
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
-                (lo.min(v), hi.max(v))
-            });
-        if values.len() < 2 || lo == hi {
-            continue;
-        }
-        let bound = lo.abs().max(hi.abs());
-        let fresh: Vec<f32> = (0..values.len())
-            .map(|_| rng.random_range(-bound..=bound))
-            .collect();
-        var.set(&Tensor::from_vec(fresh, var.shape(), var.device())?)?;
-    }
-    Ok(())
 }
 
 fn varmap_load(varmap: &VarMap, path: &Path) -> Result<()> {
