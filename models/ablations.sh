@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # The paper's ablations (its Tables 8 and 9) on our simulated data:
 # STDGCN, STDGCN-non-A (self-loops only) and STDGCN without the difference
-# layer, under the paper protocol on three datasets of different flights
-# (manual, mission and mixed profiles), each evaluated on held-out flights
-# (other seeds) of its own profile. Prints a Markdown table.
+# layer, on three datasets of different flights (manual, mission and mixed
+# profiles), each evaluated on held-out flights (other seeds) of its own
+# profile. Prints a Markdown table. PROTOCOL=onboard PADDING=valid run the
+# same three under the onboard protocol (far more windows per flight: budget
+# hours at the default scale).
 #
 #   models/ablations.sh [OUT_DIR]      (default out/ablations)
 #
@@ -16,6 +18,8 @@ FLIGHTS=${FLIGHTS:-6}          # training flights per dataset
 TEST_FLIGHTS=${TEST_FLIGHTS:-3} # held-out flights per dataset
 DURATION=${DURATION:-120}
 EPOCHS=${EPOCHS:-6}
+PROTOCOL=${PROTOCOL:-paper}
+PADDING=${PADDING:-same}
 export RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-1}
 BIN=target/release/uavdiag
 [ -x "$BIN" ] || cargo build --release
@@ -26,33 +30,34 @@ variants=("stdgcn:" "non-a:--no-graph" "no-diff:--no-difference")
 read -r -a datasets <<< "${DATASETS:-manual:1000 mission:2000 mixed:3000}"
 
 row() { # eval json -> accuracy in %
-  python3 -c 'import json,sys; m=json.load(open(sys.argv[1]))["metrics"]; print("%.2f" % (100 * m["accuracy"]))' "$1"
+  python3 -c 'import json,sys; m=json.load(open(sys.argv[1]))["models"][0]["metrics"]; print("%.2f" % (100 * m["accuracy"]))' "$1"
 }
 
 for d in "${datasets[@]}"; do
   profile=${d%%:*}; seed=${d##*:}
   for v in "${variants[@]}"; do
     name=${v%%:*}; flag=${v#*:}
-    model="$OUT/$profile-$name.safetensors"
+    model="$OUT/$PROTOCOL-$profile-$name.safetensors"
     if [ ! -f "$model" ]; then
       # shellcheck disable=SC2086
-      "$BIN" train --protocol paper --padding same $flag --profiles "$profile" \
+      "$BIN" train --protocol "$PROTOCOL" --padding "$PADDING" $flag --profiles "$profile" \
         --flights "$FLIGHTS" --seed "$seed" --duration "$DURATION" \
-        --epochs "$EPOCHS" --patience 0 --quiet --out "$model" > "$OUT/$profile-$name.train.txt"
+        --epochs "$EPOCHS" --patience 0 --quiet --out "$model" > "$OUT/$PROTOCOL-$profile-$name.train.txt"
     fi
-    "$BIN" eval "$model" --protocol paper --profiles "$profile" \
+    "$BIN" eval "$model" --protocol "$PROTOCOL" --profiles "$profile" \
       --flights "$TEST_FLIGHTS" --seed $((seed + 500)) --duration "$DURATION" \
-      --json "$OUT/$profile-$name.eval.json" > "$OUT/$profile-$name.eval.txt"
+      --json "$OUT/$PROTOCOL-$profile-$name.eval.json" > "$OUT/$PROTOCOL-$profile-$name.eval.txt"
   done
 done
 
+echo "$PROTOCOL protocol, $PADDING padding"
 echo "| dataset (held-out flights) | STDGCN | STDGCN-non-A | no difference layer |"
 echo "|---|---|---|---|"
 for d in "${datasets[@]}"; do
   profile=${d%%:*}
   printf "| %s |" "$profile"
   for v in "${variants[@]}"; do
-    printf " %s %% |" "$(row "$OUT/$profile-${v%%:*}.eval.json")"
+    printf " %s %% |" "$(row "$OUT/$PROTOCOL-$profile-${v%%:*}.eval.json")"
   done
   echo
 done

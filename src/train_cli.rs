@@ -336,9 +336,11 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
-    /// The model to evaluate.
-    #[arg(default_value = "models/stdgcn.safetensors")]
-    pub model: PathBuf,
+    /// The models to evaluate. With more than one, all see the same windows
+    /// and a comparison table follows their reports (e.g. same vs valid
+    /// padding, or an ablation beside the full network).
+    #[arg(default_value = "models/stdgcn.safetensors", num_args = 1..)]
+    pub models: Vec<PathBuf>,
     #[command(flatten)]
     pub source: FlightSource,
     #[command(flatten)]
@@ -349,47 +351,119 @@ pub struct EvalArgs {
     /// Write the report as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Draw the confusion matrix here.
+    /// Draw the confusion matrix here (with several models, one file per
+    /// model: the model's file stem is appended to this name).
     #[arg(long)]
     pub png: Option<PathBuf>,
 }
 
 pub fn run_eval(args: EvalArgs) -> Result<()> {
-    let diag = model::Diagnoser::load(&args.model)
-        .with_context(|| format!("loading {}", args.model.display()))?;
-    if (diag.meta().rate_hz - args.source.rate()).abs() > 1e-9 {
-        bail!(
-            "model {} was trained at {} Hz, the flights would be resampled at {} Hz (--rate)",
-            args.model.display(),
-            diag.meta().rate_hz,
-            args.source.rate()
-        );
+    let mut models = Vec::with_capacity(args.models.len());
+    for path in &args.models {
+        let diag =
+            model::Diagnoser::load(path).with_context(|| format!("loading {}", path.display()))?;
+        if (diag.meta().rate_hz - args.source.rate()).abs() > 1e-9 {
+            bail!(
+                "model {} was trained at {} Hz, the flights would be resampled at {} Hz (--rate)",
+                path.display(),
+                diag.meta().rate_hz,
+                args.source.rate()
+            );
+        }
+        models.push((path, diag));
     }
     let flights = args.source.load(true)?;
     let ds = Dataset::build(&flights, &args.dataset.config())?;
-    let conf = train::evaluate(&diag, &ds, &ds.examples, args.alarm_threshold)?;
-    println!(
-        "{} — {}\n{}",
-        args.model.display(),
-        args.source.describe(),
-        conf.to_text()
-    );
+    let mut results = Vec::with_capacity(models.len());
+    for (path, diag) in &models {
+        let conf = train::evaluate(diag, &ds, &ds.examples, args.alarm_threshold)?;
+        println!(
+            "{} — {}\n{}",
+            path.display(),
+            args.source.describe(),
+            conf.to_text()
+        );
+        if let Some(p) = &args.png {
+            let p = if models.len() > 1 {
+                png_for(p, path)
+            } else {
+                p.clone()
+            };
+            let labels = crate::classes::names();
+            crate::plot::plot_confusion(&conf.matrix, &labels, "held-out flights", &p)?;
+        }
+        results.push(conf);
+    }
+    if models.len() > 1 {
+        let names: Vec<String> = models
+            .iter()
+            .map(|(p, _)| p.display().to_string())
+            .collect();
+        println!("{}", comparison_table(&names, &results));
+    }
     if let Some(p) = &args.json {
+        let per_model: Vec<serde_json::Value> = models
+            .iter()
+            .zip(&results)
+            .map(|((path, diag), conf)| {
+                serde_json::json!({
+                    "model": path.display().to_string(),
+                    "padding": diag.meta().config.temporal_padding,
+                    "metrics": summary(conf),
+                })
+            })
+            .collect();
         let report = serde_json::json!({
-            "model": args.model.display().to_string(),
             "flights": args.source.describe(),
             "protocol": args.dataset.protocol,
             "alarm_threshold": args.alarm_threshold,
-            "metrics": summary(&conf),
+            "models": per_model,
         });
         std::fs::write(p, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", p.display()))?;
     }
-    if let Some(p) = &args.png {
-        let labels = crate::classes::names();
-        crate::plot::plot_confusion(&conf.matrix, &labels, "held-out flights", p)?;
-    }
     Ok(())
+}
+
+/// `confusion.png` + `models/a.safetensors` → `confusion-a.png`.
+fn png_for(png: &Path, model: &Path) -> PathBuf {
+    let stem = png
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("confusion");
+    let tag = model
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("model");
+    png.with_file_name(format!("{stem}-{tag}.png"))
+}
+
+/// One line per model, on the same windows.
+pub fn comparison_table(names: &[String], results: &[Confusion]) -> String {
+    let width = names.iter().map(|n| n.len()).max().unwrap_or(5).max(5);
+    let mut s = format!(
+        "comparison on the same {} windows\n{:<width$} {:>9} {:>9} {:>10} {:>15}\n",
+        results.first().map_or(0, |c| c.total()),
+        "model",
+        "accuracy",
+        "macro F1",
+        "variable",
+        "healthy alarms"
+    );
+    for (name, c) in names.iter().zip(results) {
+        let var = if c.var_total > 0 {
+            format!("{:.4}", c.var_accuracy())
+        } else {
+            "-".to_string()
+        };
+        s.push_str(&format!(
+            "{name:<width$} {:>9.4} {:>9.4} {var:>10} {:>15}\n",
+            c.accuracy(),
+            c.macro_f1(),
+            c.healthy_alarms
+        ));
+    }
+    s
 }
 
 /// The numbers a report keeps.
@@ -443,4 +517,57 @@ fn today() -> String {
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
     format!("{y:04}-{m:02}-{d:02}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::classes::FaultClass;
+    use crate::variables::Var;
+
+    #[test]
+    fn comparison_has_a_row_per_model_with_its_own_numbers() {
+        let mut a = Confusion::default();
+        a.add(
+            FaultClass::Bias,
+            FaultClass::Bias,
+            0.95,
+            0.9,
+            Some((Var::Roll, Var::Roll)),
+        );
+        a.add(FaultClass::Healthy, FaultClass::Healthy, 0.1, 0.9, None);
+        let mut b = Confusion::default();
+        b.add(
+            FaultClass::Bias,
+            FaultClass::Lock,
+            0.95,
+            0.9,
+            Some((Var::Roll, Var::Pitch)),
+        );
+        b.add(FaultClass::Healthy, FaultClass::Drift, 0.97, 0.9, None);
+        let names = vec![
+            "same.safetensors".to_string(),
+            "valid.safetensors".to_string(),
+        ];
+        let t = comparison_table(&names, &[a, b]);
+        let lines: Vec<&str> = t.lines().collect();
+        assert!(lines[0].contains("same 2 windows"), "{t}");
+        assert!(lines[2].starts_with("same.safetensors") && lines[2].contains("1.0000"));
+        let last: Vec<&str> = lines[3].split_whitespace().collect();
+        assert_eq!(
+            last,
+            ["valid.safetensors", "0.0000", "0.0000", "0.0000", "1"]
+        );
+    }
+
+    #[test]
+    fn one_confusion_png_per_model() {
+        assert_eq!(
+            png_for(
+                Path::new("out/cmp.png"),
+                Path::new("models/valid.safetensors")
+            ),
+            PathBuf::from("out/cmp-valid.png")
+        );
+    }
 }
