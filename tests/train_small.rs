@@ -99,6 +99,64 @@ fn tiny_training_lowers_the_loss_and_round_trips() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// All parameters of a trained model, by name.
+fn weights(t: &train::Trained) -> Vec<(String, Vec<f32>)> {
+    let data = t.varmap.data().lock().unwrap();
+    let mut out: Vec<(String, Vec<f32>)> = data
+        .iter()
+        .map(|(k, v)| {
+            let values = v
+                .as_tensor()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            (k.clone(), values)
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+#[test]
+fn the_same_seed_trains_the_same_model() {
+    let fl = flights(300..302);
+    let ds = small_dataset(&fl);
+    let examples = ds.subset_flights(&[0, 1]);
+    let run = |seed: u64| {
+        let cfg = TrainConfig {
+            epochs: 1,
+            batch_size: 16,
+            patience: 0,
+            progress: false,
+            seed,
+            ..TrainConfig::default()
+        };
+        let model_cfg = ModelConfig {
+            temporal_padding: TemporalPadding::Valid,
+            ..ModelConfig::default()
+        };
+        train::train(
+            &ds,
+            &examples,
+            &[],
+            &model_cfg,
+            &cfg,
+            None,
+            10.0,
+            Provenance::default(),
+        )
+        .expect("training")
+    };
+    let (a, b, c) = (run(5), run(5), run(6));
+    assert_eq!(a.history[0].train_loss, b.history[0].train_loss);
+    assert!(weights(&a) == weights(&b), "same seed, different weights");
+    assert!(
+        weights(&a) != weights(&c),
+        "another seed gave the same weights"
+    );
+}
+
 #[test]
 fn flight_split_keeps_every_flight_on_one_side() {
     let (train, test) = dataset::split_flights(20, 0.25, 3);
