@@ -276,6 +276,8 @@ pub struct ReportConfig {
     /// HEARTBEAT rate, Hz (the MAVLink convention is 1).
     pub heartbeat_hz: f64,
     /// NAMED_VALUE_INT/FLOAT (diag_*) rate, Hz; 0 sends them only on request.
+    /// They go out as a diagnosis is made (every k-th at rate_hz / k), on a
+    /// timer at this rate while none is (`diagnosis::pacing`).
     pub named_value_hz: f64,
     /// Prefix of every STATUSTEXT, so operators see who speaks.
     pub statustext_prefix: String,

@@ -76,6 +76,9 @@ pub struct Diagnostician {
     run: u64,
     index: u64,
     last_t_s: f64,
+    /// Vehicle time of the tick of the last inference result taken in since
+    /// the window (re)started.
+    diagnosed_t_s: Option<f64>,
     stats: DiagnosticianStats,
 }
 
@@ -113,6 +116,7 @@ impl Diagnostician {
             run: 0,
             index: 0,
             last_t_s: 0.0,
+            diagnosed_t_s: None,
             stats: DiagnosticianStats::default(),
         }
     }
@@ -139,6 +143,18 @@ impl Diagnostician {
         &self.stats
     }
 
+    /// Vehicle time (s) of the tick the published state is about: once an
+    /// inference of the current window run has been taken in, the tick that
+    /// inference was for (the state comes from it, even while a newer tick's
+    /// inference runs); before that, and while stale or idle, the newest tick.
+    /// 0 before the first tick.
+    pub fn as_of_s(&self) -> f64 {
+        match self.diagnosed_t_s {
+            Some(t) if !self.halted() => t,
+            _ => self.last_t_s,
+        }
+    }
+
     fn halted(&self) -> bool {
         self.stale.is_some() || self.armed == Some(false)
     }
@@ -148,6 +164,7 @@ impl Diagnostician {
             self.stats.window_restarts += 1;
         }
         self.window.clear();
+        self.diagnosed_t_s = None;
         self.run += 1;
         self.index = 0;
         self.decider.set_warmup(0, self.window.capacity());
@@ -207,6 +224,7 @@ impl Diagnostician {
             return None;
         }
         self.decider.update(inf, request.t_s);
+        self.diagnosed_t_s = Some(request.t_s);
         self.publish(request.t_s)
     }
 
@@ -379,6 +397,36 @@ mod tests {
         let ch = d.set_stale(None).unwrap();
         assert_eq!(ch.to, State::Warmup { fill: 0, len: LEN });
         assert_eq!(d.window().fill(), 0);
+    }
+
+    #[test]
+    fn as_of_is_the_diagnosed_tick_once_there_is_one_else_the_newest_tick() {
+        let mut d = Diagnostician::new(LEN, cfg());
+        assert_eq!(d.as_of_s(), 0.0);
+        d.tick(&tick(3.0, true));
+        assert_eq!(d.as_of_s(), 3.0, "warming up: the newest tick");
+        run(&mut d, 3.1, LEN - 1, healthy());
+        assert_eq!(d.state(), &State::Healthy);
+        let diagnosed = 3.1 + (LEN - 2) as f64 * 0.1;
+        assert_eq!(d.as_of_s(), diagnosed);
+        // A new tick whose inference is still running: the state is still
+        // the previous tick's diagnosis.
+        let req = d.tick(&tick(5.0, true)).infer.unwrap();
+        assert_eq!(d.as_of_s(), diagnosed);
+        d.inference(&req, &healthy());
+        assert_eq!(d.as_of_s(), 5.0);
+        // Undecided (no vote): still the diagnosed tick.
+        let req = d.tick(&tick(5.1, true)).infer.unwrap();
+        let mut undecided = healthy();
+        undecided.class_probs = [0.5, 0.5, 0.0, 0.0, 0.0, 0.0];
+        d.inference(&req, &undecided);
+        assert_eq!(d.as_of_s(), 5.1);
+        d.set_stale(Some("no RAW_IMU".into()));
+        d.tick(&tick(6.0, true));
+        assert_eq!(d.as_of_s(), 6.0, "stale: the newest tick");
+        d.set_stale(None);
+        d.tick(&tick(6.1, true));
+        assert_eq!(d.as_of_s(), 6.1, "a new window: the newest tick");
     }
 
     #[test]

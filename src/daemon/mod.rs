@@ -10,7 +10,7 @@
 //!   │                                                                         │
 //!   ├─ every non-own message ─► health responder ─► replies ─┐                ▼
 //!   └─ autopilot HEARTBEAT ─► armed? stream requests    link ◄── STATUSTEXT, HEARTBEAT 1 Hz,
-//!                                                              NAMED_VALUE at their rate
+//!                                                              NAMED_VALUE as diagnosed
 //! ```
 //!
 //! The async task only moves values between the parts ([`service`]); every

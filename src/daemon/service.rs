@@ -18,6 +18,7 @@ use crate::diagnosis::decide::StateChange;
 use crate::diagnosis::health::{CommandView, Responder};
 use crate::diagnosis::host::HostMonitor;
 use crate::diagnosis::latency::LatencyStats;
+use crate::diagnosis::pacing::NamedValuePacer;
 use crate::diagnosis::rates::RateMeter;
 use crate::diagnosis::report;
 use crate::diagnosis::requests::StreamRequester;
@@ -52,20 +53,12 @@ pub(super) struct Daemon {
     requester: Option<StreamRequester>,
     rates: RateMeter,
     latency: LatencyStats,
+    /// When the `diag_*` values go out; None: only on request.
+    named: Option<NamedValuePacer>,
     responder: Responder,
     status: DaemonStatus,
     link_stats: LinkStats,
     link_down: bool,
-}
-
-/// Waits for the next tick of an optional interval (forever without one).
-async fn tick_of(interval: &mut Option<Interval>) {
-    match interval {
-        Some(i) => {
-            i.tick().await;
-        }
-        None => std::future::pending().await,
-    }
 }
 
 fn every(period_s: f64) -> Interval {
@@ -106,6 +99,7 @@ impl Daemon {
             requester: t.request_streams.then(|| StreamRequester::for_config(t)),
             rates: RateMeter::new(RATE_WINDOW_S, 0.0),
             latency: LatencyStats::default(),
+            named: NamedValuePacer::new(cfg.report.named_value_hz, t.rate_hz),
             responder: Responder::new(&cfg.report.statustext_prefix, HostMonitor::new()),
             status: DaemonStatus::new(WINDOW_LEN, t.imu_message_id()),
             diag: Diagnostician::new(WINDOW_LEN, cfg.decision.clone()),
@@ -129,6 +123,23 @@ impl Daemon {
         u32::try_from(self.started.elapsed().as_millis()).unwrap_or(u32::MAX)
     }
 
+    /// The daemon clock's instant at `s` seconds since start.
+    fn instant_at(&self, s: f64) -> Instant {
+        self.started + Duration::from_secs_f64(s.clamp(0.0, 1e9))
+    }
+
+    /// Sends the `diag_*` values, for a diagnosis just made or on the timer.
+    fn report_named(&mut self, for_diagnosis: bool) {
+        self.refresh_status();
+        for m in report::named_values(&self.status) {
+            self.send(m);
+        }
+        let now = self.now_s();
+        if let Some(p) = &mut self.named {
+            p.sent(now, for_diagnosis);
+        }
+    }
+
     fn send(&self, msg: MavMessage) {
         // A message that cannot go out is counted by the link; periodic ones
         // make up for it.
@@ -142,8 +153,9 @@ impl Daemon {
     ) -> anyhow::Result<()> {
         tokio::pin!(shutdown);
         let mut heartbeat = every(1.0 / self.cfg.report.heartbeat_hz);
-        let hz = self.cfg.report.named_value_hz;
-        let mut named = (hz > 0.0).then(|| every(1.0 / hz));
+        let mut named_at = self.named.as_ref().map_or(0.0, NamedValuePacer::timer_at);
+        let named_timer = tokio::time::sleep_until(self.instant_at(named_at));
+        tokio::pin!(named_timer);
         let mut housekeeping = every(HOUSEKEEPING.as_secs_f64());
         let result = loop {
             tokio::select! {
@@ -160,15 +172,18 @@ impl Daemon {
                     None => break Err(anyhow::anyhow!("the inference thread ended unexpectedly")),
                 },
                 _ = heartbeat.tick() => self.send(report::heartbeat(self.diag.state())),
-                _ = tick_of(&mut named) => {
-                    self.refresh_status();
-                    for m in report::named_values(&self.status, self.time_boot_ms()) {
-                        self.send(m);
-                    }
-                }
+                () = &mut named_timer, if self.named.is_some() => self.report_named(false),
                 _ = housekeeping.tick() => {
                     self.link_stats = link.stats();
                     self.housekeeping();
+                }
+            }
+            // A report (on the timer or for a diagnosis) moves the timer.
+            if let Some(p) = &self.named {
+                let at = p.timer_at();
+                if at != named_at {
+                    named_at = at;
+                    named_timer.as_mut().reset(self.instant_at(at));
                 }
             }
         };
@@ -256,8 +271,14 @@ impl Daemon {
             Ok(inf) => {
                 self.status.counters.inferences += 1;
                 self.status.last_inference = Some(inf);
+                let discarded = self.diag.stats().discarded_results;
                 let change = self.diag.inference(&f.request, &inf);
                 self.announce(change);
+                let diagnosed = self.diag.stats().discarded_results == discarded;
+                let now = self.now_s();
+                if diagnosed && self.named.as_ref().is_some_and(|p| p.diagnosis_due(now)) {
+                    self.report_named(true);
+                }
             }
             Err(e) => {
                 let n = &mut self.status.counters.inference_errors;
@@ -338,6 +359,9 @@ impl Daemon {
         let now = self.now_s();
         let s = &mut self.status;
         s.state = self.diag.state().clone();
+        s.state_time_boot_ms = (self.diag.as_of_s() * 1e3)
+            .round()
+            .clamp(0.0, u32::MAX as f64) as u32;
         s.window_fill = self.diag.window().fill();
         s.window_len = self.diag.window().capacity();
         s.rates = self.rates.rates(now);

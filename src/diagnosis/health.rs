@@ -118,7 +118,9 @@ impl Responder {
     }
 
     /// The reply to one incoming message (empty when it is not a command for
-    /// us). `us` = (our system, our component); `time_boot_ms` is our uptime.
+    /// us). `us` = (our system, our component); `time_boot_ms` is our uptime,
+    /// the stamp of the `st_*` values (the `diag_*` ones carry the vehicle
+    /// time of the diagnosis).
     pub fn handle(
         &mut self,
         msg: &MavMessage,
@@ -144,7 +146,7 @@ impl Responder {
                     }
                 });
                 out.push(report::state_statustext(&self.prefix, &status.state));
-                out.extend(report::named_values(status, time_boot_ms));
+                out.extend(report::named_values(status));
                 out.extend(status_values(status, time_boot_ms));
                 out
             }

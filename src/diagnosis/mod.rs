@@ -6,6 +6,7 @@ pub mod decide;
 pub mod health;
 pub mod host;
 pub mod latency;
+pub mod pacing;
 pub mod rates;
 pub mod report;
 pub mod requests;

@@ -10,7 +10,9 @@
 //!   `uavdiag: healthy again` (NOTICE), `uavdiag: telemetry stale (no RAW_IMU)`
 //!   (WARNING); one line, at most 50 bytes.
 //! - NAMED_VALUE_INT/FLOAT `diag_state`, `diag_cls`, `diag_var`, `diag_conf`,
-//!   `diag_fill` at the configured rate.
+//!   `diag_fill` at the configured rate (see [`super::pacing`]), stamped
+//!   (`time_boot_ms`) with the autopilot's clock at the tick the diagnosis
+//!   is about, so a log lines them up with the telemetry they judge.
 
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavMessage, MavModeFlag, MavSeverity, MavState, MavType, HEARTBEAT_DATA,
@@ -164,7 +166,10 @@ pub fn named_float(name: &str, value: f32, time_boot_ms: u32) -> MavMessage {
 /// - `diag_var` INT: index of the blamed variable in a fault, else -1
 /// - `diag_conf` FLOAT: probability of the reported class (0 when none)
 /// - `diag_fill` FLOAT: window fill, 0..1
-pub fn named_values(status: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
+///
+/// All stamped with [`DaemonStatus::state_time_boot_ms`].
+pub fn named_values(status: &DaemonStatus) -> Vec<MavMessage> {
+    let time_boot_ms = status.state_time_boot_ms;
     let (cls, var, conf) = match &status.state {
         State::Fault {
             class,
@@ -350,7 +355,8 @@ mod tests {
         let mut st = DaemonStatus::new(100, 27);
         st.state = drift();
         st.window_fill = 100;
-        let msgs = named_values(&st, 1234);
+        st.state_time_boot_ms = 1234;
+        let msgs = named_values(&st);
         let mut ints = std::collections::BTreeMap::new();
         let mut floats = std::collections::BTreeMap::new();
         for m in &msgs {
@@ -360,6 +366,7 @@ mod tests {
                     ints.insert(d.name.to_str().unwrap().to_string(), d.value);
                 }
                 MavMessage::NAMED_VALUE_FLOAT(d) => {
+                    assert_eq!(d.time_boot_ms, 1234);
                     floats.insert(d.name.to_str().unwrap().to_string(), d.value);
                 }
                 _ => panic!("{m:?}"),
@@ -373,7 +380,7 @@ mod tests {
 
         st.state = State::Warmup { fill: 25, len: 100 };
         st.window_fill = 25;
-        let msgs = named_values(&st, 0);
+        let msgs = named_values(&st);
         assert!(matches!(&msgs[1], MavMessage::NAMED_VALUE_INT(d) if d.value == -1));
         assert!(matches!(&msgs[4], MavMessage::NAMED_VALUE_FLOAT(d) if d.value == 0.25));
     }

@@ -49,6 +49,10 @@ pub struct Counters {
 #[derive(Debug, Clone, PartialEq)]
 pub struct DaemonStatus {
     pub state: State,
+    /// The autopilot's clock (ms since its boot) at the tick `state` is
+    /// about (see `Diagnostician::as_of_s`): the `time_boot_ms` of the
+    /// `diag_*` values.
+    pub state_time_boot_ms: u32,
     pub last_inference: Option<Inference>,
     pub window_fill: usize,
     pub window_len: usize,
@@ -71,6 +75,7 @@ impl DaemonStatus {
                 fill: 0,
                 len: window_len,
             },
+            state_time_boot_ms: 0,
             last_inference: None,
             window_fill: 0,
             window_len,
@@ -381,7 +386,7 @@ mod tests {
         let mut r = StatusReport::default();
         for m in status_values(&s, 1)
             .iter()
-            .chain(&report::named_values(&s, 1))
+            .chain(&report::named_values(&s))
             .chain([&report::state_statustext("uavdiag", &s.state)])
         {
             assert!(r.absorb(m));
