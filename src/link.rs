@@ -22,7 +22,7 @@ use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 use mavlink::error::MessageReadError;
-use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
+use mavlink::{AsyncConnectable, AsyncMavConnection, MavHeader, MavlinkVersion, TcpConfig};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 use tracing::{debug, info, warn};
@@ -526,10 +526,7 @@ async fn supervise(mut s: Supervisor) {
     let mut failures = 0u32;
     loop {
         let url = s.url.clone();
-        let opened = match s
-            .while_down(mavlink::connect_async::<MavMessage>(&url))
-            .await
-        {
+        let opened = match s.while_down(connect(&url)).await {
             Wake::Done(r) => r,
             Wake::Stop => return,
         };
@@ -605,6 +602,28 @@ async fn supervise(mut s: Supervisor) {
             return;
         }
     }
+}
+
+/// Opens the transport. TCP goes through a socket of ours with Nagle's
+/// algorithm off (TCP_NODELAY), which the crate leaves on: a report is a
+/// burst of small messages, and with Nagle every one after the first waits
+/// for the peer's ACK — up to its delayed-ACK time (40 ms on Linux) or its
+/// next packet (measured by `benches/daemon_latency.rs`: about half the
+/// autopilot's message interval on loopback).
+async fn connect(url: &str) -> std::io::Result<Connection> {
+    let stream = if let Some(addr) = url.strip_prefix("tcpout:") {
+        tokio::net::TcpStream::connect(addr).await?
+    } else if let Some(addr) = url.strip_prefix("tcpin:") {
+        // As the crate does: one client per listening attempt.
+        let listener = tokio::net::TcpListener::bind(addr).await?;
+        listener.accept().await?.0
+    } else {
+        return mavlink::connect_async::<MavMessage>(url).await;
+    };
+    stream.set_nodelay(true)?;
+    TcpConfig::from_stream(stream.into_std()?)?
+        .connect_async::<MavMessage>()
+        .await
 }
 
 struct AbortOnDrop(tokio::task::AbortHandle);
