@@ -41,16 +41,19 @@ fn train_tiny_model(path: &Path) {
         &SimBatch {
             seeds: 100..102,
             duration_s: 60.0,
-            profiles: vec![Profile::Hover],
+            profiles: vec![Profile::Mixed],
             rate_hz: 10.0,
         },
         false,
     )
     .unwrap();
+    // Healthy windows only: a tiny model learns to say "healthy" with
+    // confidence in a few steps, and a confident answer is what this test
+    // needs to see reported (the plumbing, not the detector, is under test).
     let ds_cfg = DatasetConfig {
-        faults_per_flight: 2,
+        faults_per_flight: 0,
         stride: 50,
-        healthy_stride: 50,
+        healthy_stride: 20,
         ..DatasetConfig::onboard()
     };
     let ds = Dataset::build(&flights, &ds_cfg).unwrap();
@@ -63,7 +66,10 @@ fn train_tiny_model(path: &Path) {
         ..ModelConfig::default()
     };
     let cfg = TrainConfig {
-        epochs: 1,
+        epochs: 20,
+        batch_size: 8,
+        // Ten times the paper's rate: about 140 steps must do.
+        learning_rate: 1e-2,
         patience: 0,
         progress: false,
         ..TrainConfig::default()
