@@ -11,7 +11,7 @@ MODEL=${1:-models/stdgcn.safetensors}
 OUT=${2:-out/eval}
 REAL=${REAL:-../shared/data/real/dronekit_flight_replay_2015-07-05_quad.tlog}
 export RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-1}
-BIN=target/release/uavdiag
+BIN=${BIN:-target/release/uavdiag}
 [ -x "$BIN" ] || cargo build --release
 mkdir -p "$OUT"
 
