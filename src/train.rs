@@ -3,7 +3,7 @@
 //! a validation split of other flights for early stopping, a checkpoint per
 //! epoch and the curves as PNG.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -33,6 +33,10 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Show a progress bar (off in tests).
     pub progress: bool,
+    /// Start from this model's weights and normalisation (its configuration
+    /// must be the one trained) instead of fresh ones.
+    #[serde(default)]
+    pub init: Option<PathBuf>,
 }
 
 impl Default for TrainConfig {
@@ -45,6 +49,7 @@ impl Default for TrainConfig {
             patience: 8,
             seed: 0,
             progress: true,
+            init: None,
         }
     }
 }
@@ -144,12 +149,39 @@ pub fn train(
 ) -> Result<Trained> {
     anyhow::ensure!(!train.is_empty(), "training set is empty");
     let device = Device::Cpu;
-    let (mean, std) = fit_normalization(ds, train);
+    let start = match &cfg.init {
+        Some(path) => Some(
+            model::weights::load(path)
+                .with_context(|| format!("loading the initial model {}", path.display()))?,
+        ),
+        None => None,
+    };
+    let (mean, std) = match &start {
+        Some((from, _)) => {
+            anyhow::ensure!(
+                from.config == *model_cfg && (from.rate_hz - rate_hz).abs() < 1e-9,
+                "the initial model is {:?} at {} Hz; training asked for {:?} at {rate_hz} Hz",
+                from.config,
+                from.rate_hz,
+                model_cfg
+            );
+            (from.norm_mean, from.norm_std)
+        }
+        None => fit_normalization(ds, train),
+    };
     let mut meta = ModelMeta::new(model_cfg.clone(), mean, std, rate_hz, provenance);
     let varmap = VarMap::new();
     let vb = model::seeded_var_builder(&varmap, cfg.seed, DType::F32, &device);
     let adj = model::a_hat(model_cfg.use_graph, &device)?;
     let net = Stdgcn::new(model_cfg, &adj, vb)?;
+    if let Some((_, tensors)) = &start {
+        for (name, var) in varmap.data().lock().expect("varmap lock").iter() {
+            let t = tensors
+                .get(name)
+                .with_context(|| format!("the initial model has no tensor {name}"))?;
+            var.set(t)?;
+        }
+    }
     let mut opt = AdamW::new(
         varmap.all_vars(),
         ParamsAdamW {

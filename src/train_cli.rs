@@ -220,6 +220,12 @@ pub struct TrainArgs {
     /// windows of one flight land in both sets).
     #[arg(long)]
     pub random_split: bool,
+    /// Start from this model instead of fresh weights: its weights, its
+    /// configuration (so not with --padding, --no-graph, --no-difference) and
+    /// its normalisation. To train further, or to fine-tune a model on your
+    /// own logs. Adam's state starts afresh.
+    #[arg(long, conflicts_with_all = ["padding", "no_graph", "no_difference"])]
+    pub init: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -248,16 +254,24 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         train_ex.len(),
         val_ex.len()
     );
-    let model_cfg = ModelConfig {
-        use_graph: !args.no_graph,
-        use_difference: !args.no_difference,
-        temporal_padding: match args.padding {
-            PaddingArg::Same => TemporalPadding::Same,
-            PaddingArg::Valid => TemporalPadding::Valid,
+    let model_cfg = match &args.init {
+        Some(path) => {
+            let (meta, _) =
+                model::weights::load(path).with_context(|| format!("--init {}", path.display()))?;
+            meta.config
+        }
+        None => ModelConfig {
+            use_graph: !args.no_graph,
+            use_difference: !args.no_difference,
+            temporal_padding: match args.padding {
+                PaddingArg::Same => TemporalPadding::Same,
+                PaddingArg::Valid => TemporalPadding::Valid,
+            },
+            ..ModelConfig::default()
         },
-        ..ModelConfig::default()
     };
     let cfg = TrainConfig {
+        init: args.init.clone(),
         epochs: args.epochs,
         batch_size: args.batch,
         learning_rate: args.lr,

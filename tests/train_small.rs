@@ -164,3 +164,84 @@ fn flight_split_keeps_every_flight_on_one_side() {
     assert_eq!(test.len(), 5);
     assert!(train.iter().all(|f| !test.contains(f)));
 }
+
+#[test]
+fn training_can_start_from_a_saved_model() {
+    let fl = flights(400..403);
+    let ds = small_dataset(&fl);
+    let valid = ModelConfig {
+        temporal_padding: TemporalPadding::Valid,
+        ..ModelConfig::default()
+    };
+    let cfg = TrainConfig {
+        epochs: 1,
+        batch_size: 16,
+        patience: 0,
+        progress: false,
+        ..TrainConfig::default()
+    };
+    let first = train::train(
+        &ds,
+        &ds.subset_flights(&[0, 1]),
+        &[],
+        &valid,
+        &cfg,
+        None,
+        10.0,
+        Provenance::default(),
+    )
+    .expect("training");
+    let dir = std::env::temp_dir().join(format!("uavdiag-train-init-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("first.safetensors");
+    first.save(&path).unwrap();
+
+    // With a learning rate of 0, training on another flight keeps the
+    // weights it started from, and their normalisation (not one refitted to
+    // the new flight). Batch-norm running statistics do move.
+    let frozen = TrainConfig {
+        learning_rate: 0.0,
+        init: Some(path.clone()),
+        ..cfg.clone()
+    };
+    let second = train::train(
+        &ds,
+        &ds.subset_flights(&[2]),
+        &[],
+        &valid,
+        &frozen,
+        None,
+        10.0,
+        Provenance::default(),
+    )
+    .expect("training from a model");
+    assert_eq!(second.meta.norm_mean, first.meta.norm_mean);
+    assert_eq!(second.meta.norm_std, first.meta.norm_std);
+    let learned = |t: &train::Trained| -> Vec<(String, Vec<f32>)> {
+        weights(t)
+            .into_iter()
+            .filter(|(k, _)| !k.contains("running_"))
+            .collect()
+    };
+    assert!(learned(&second) == learned(&first), "weights moved at lr 0");
+
+    // Another configuration than the file's is refused, naming the file.
+    let same = ModelConfig {
+        temporal_padding: TemporalPadding::Same,
+        ..ModelConfig::default()
+    };
+    let e = train::train(
+        &ds,
+        &ds.subset_flights(&[2]),
+        &[],
+        &same,
+        &frozen,
+        None,
+        10.0,
+        Provenance::default(),
+    )
+    .err()
+    .expect("a config mismatch is refused");
+    assert!(format!("{e:#}").contains("initial model"), "{e:#}");
+    std::fs::remove_dir_all(&dir).ok();
+}
