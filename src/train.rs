@@ -259,8 +259,12 @@ pub fn train(
         if let Some(dir) = checkpoint_dir {
             meta.provenance.metrics =
                 serde_json::json!({ "epoch": epoch, "val_acc": val_acc, "val_loss": val_loss });
-            model::save(&varmap, &meta, dir.join("checkpoint.safetensors"))
-                .with_context(|| format!("writing checkpoint of epoch {epoch}"))?;
+            model::save(
+                &varmap,
+                &meta,
+                dir.join(format!("epoch-{epoch:03}.safetensors")),
+            )
+            .with_context(|| format!("writing checkpoint of epoch {epoch}"))?;
             if improved {
                 model::save(&varmap, &meta, dir.join("best.safetensors"))?;
             }

@@ -226,6 +226,11 @@ pub struct TrainArgs {
     /// own logs. Adam's state starts afresh.
     #[arg(long, conflicts_with_all = ["padding", "no_graph", "no_difference"])]
     pub init: Option<PathBuf>,
+    /// Keep every epoch's checkpoint here (epoch-NNN.safetensors, and
+    /// best.safetensors for the best validation loss); without it they go to
+    /// a temporary folder removed at the end.
+    #[arg(long)]
+    pub checkpoints: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -286,7 +291,13 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let ckpt = tempdir_beside(&args.out)?;
+    let ckpt = match &args.checkpoints {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            dir.clone()
+        }
+        None => tempdir_beside(&args.out)?,
+    };
     let provenance = Provenance {
         data: format!(
             "{}; protocol {:?}, {} windows",
@@ -337,7 +348,9 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         })
         .collect();
     crate::plot::plot_training_curves(&history, &curves)?;
-    let _ = std::fs::remove_dir_all(&ckpt);
+    if args.checkpoints.is_none() {
+        let _ = std::fs::remove_dir_all(&ckpt);
+    }
     println!(
         "wrote {} and {} ({:.0} s training, {:.0} s in all)",
         args.out.display(),

@@ -245,3 +245,46 @@ fn training_can_start_from_a_saved_model() {
     assert!(format!("{e:#}").contains("initial model"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_train_command_keeps_every_epoch_when_asked() {
+    let dir = std::env::temp_dir().join(format!("uavdiag-train-ckpt-{}", std::process::id()));
+    let ckpt = dir.join("checkpoints");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_uavdiag"))
+        .args([
+            "train",
+            "--flights",
+            "3",
+            "--seed",
+            "500",
+            "--duration",
+            "30",
+        ])
+        .args([
+            "--healthy-stride",
+            "40",
+            "--stride",
+            "40",
+            "--faults-per-flight",
+            "2",
+        ])
+        .args(["--epochs", "2", "--patience", "0", "--quiet"])
+        .arg("--out")
+        .arg(dir.join("m.safetensors"))
+        .arg("--checkpoints")
+        .arg(&ckpt)
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in ["epoch-001", "epoch-002", "best"] {
+        let p = ckpt.join(format!("{f}.safetensors"));
+        Diagnoser::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    }
+    assert!(Diagnoser::load(dir.join("m.safetensors")).is_ok());
+    std::fs::remove_dir_all(&dir).ok();
+}
