@@ -1,6 +1,6 @@
 //! The shipped model, re-evaluated on freshly simulated flights whose seeds
 //! (hence airframes, winds and pilots) it never saw in training (it was
-//! trained on seeds 0..48; models/README.md). The floors sit below the
+//! trained on seeds 0..96; models/README.md). The floors sit below the
 //! held-out figures of models/README.md by a margin for the small sample
 //! drawn here, so a broken model, a changed extraction path or a changed
 //! simulator fails this test.
@@ -14,9 +14,9 @@ use uavdiag::sim::Profile;
 use uavdiag::train;
 
 /// Window accuracy floor on the fresh flights (see models/README.md).
-const ACCURACY_FLOOR: f64 = 0.22;
+const ACCURACY_FLOOR: f64 = 0.38;
 /// Faulty-variable accuracy floor on the fresh flights' faulty windows.
-const VARIABLE_FLOOR: f64 = 0.30;
+const VARIABLE_FLOOR: f64 = 0.55;
 
 fn shipped() -> Diagnoser {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/stdgcn.safetensors");
