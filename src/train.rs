@@ -92,8 +92,8 @@ impl Trained {
 /// Per-variable mean and standard deviation of the healthy training windows,
 /// after the preprocessing the model applies (yaw relative to the window
 /// start). Faulty windows are left out: the zeros of *damage* and the offsets
-/// of *bias* would widen the spread and squeeze healthy variation. Only when
-/// there is no healthy window (paper protocol, random split) all are used.
+/// of *bias* would widen the spread and squeeze healthy variation. Only a
+/// training set without a single healthy window is fitted whole.
 pub fn fit_normalization(ds: &Dataset, train: &[Example]) -> ([f32; N_VARS], [f32; N_VARS]) {
     let healthy: Vec<&Example> = train
         .iter()
