@@ -21,7 +21,7 @@ EPOCHS=${EPOCHS:-6}
 PROTOCOL=${PROTOCOL:-paper}
 PADDING=${PADDING:-same}
 export RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-1}
-BIN=target/release/uavdiag
+BIN=${BIN:-target/release/uavdiag}
 [ -x "$BIN" ] || cargo build --release
 mkdir -p "$OUT"
 
