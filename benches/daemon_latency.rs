@@ -31,13 +31,10 @@ use std::time::{Duration, Instant};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use uavdiag::config::Config;
-use uavdiag::daemon::{heartbeat_armed, Diagnostician};
+use uavdiag::daemon::{heartbeat_armed, telemetry_pipeline, Diagnostician};
 use uavdiag::diagnosis::status::StatusReport;
 use uavdiag::model::TemporalPadding;
 use uavdiag::sim::{fly, Profile, SimConfig, StreamRates};
-use uavdiag::telemetry::extract::ExtractConfig;
-use uavdiag::telemetry::pipeline::Pipeline;
-use uavdiag::telemetry::resample::ResampleConfig;
 use uavdiag::telemetry::window::WINDOW_LEN;
 
 mod common;
@@ -87,18 +84,7 @@ fn ms(t_s: f64) -> u32 {
 /// `messages`: (index of the message that completes the tick, its stamp in
 /// ms, whether it is the first inference of its window run).
 fn expected_ticks(cfg: &Config, messages: &[(f64, MavMessage)]) -> Vec<(usize, u32, bool)> {
-    let t = &cfg.telemetry;
-    let extract = ExtractConfig {
-        gyro_source: t.gyro_source,
-        system_id: None,
-        component_id: Some(cfg.link.autopilot_component),
-    };
-    let resample = ResampleConfig {
-        rate_hz: t.rate_hz,
-        max_gap_s: t.max_gap_s,
-        ..ResampleConfig::default()
-    };
-    let mut pipeline = Pipeline::new(extract, resample).unwrap();
+    let mut pipeline = telemetry_pipeline(cfg).unwrap();
     let mut diag = Diagnostician::new(WINDOW_LEN, cfg.decision.clone());
     let header = MavHeader {
         system_id: 1,

@@ -34,6 +34,7 @@ use crate::link::Link;
 
 pub use diagnostician::{heartbeat_armed, Diagnostician, InferRequest, TickStep};
 pub use engine::{Engine, EngineError, EngineInput, InferError, Streaming};
+pub use service::telemetry_pipeline;
 
 /// Run the daemon until `shutdown` resolves (SIGTERM/SIGINT in `uavdiag run`).
 pub async fn run(

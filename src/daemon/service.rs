@@ -42,6 +42,26 @@ const LINK_DOWN: &str = "link down";
 /// Inference errors are logged the first time and then once per this many.
 const LOG_EVERY_ERRORS: u64 = 1000;
 
+/// The telemetry pipeline (extraction and resampling) the daemon runs for
+/// `cfg`, so that anything replaying its input (the latency bench) makes the
+/// same ticks.
+pub fn telemetry_pipeline(cfg: &Config) -> anyhow::Result<Pipeline> {
+    let t = &cfg.telemetry;
+    let extract = ExtractConfig {
+        gyro_source: t.gyro_source,
+        // The link already keeps only the autopilot's system.
+        system_id: None,
+        component_id: Some(cfg.link.autopilot_component),
+    };
+    let resample = ResampleConfig {
+        rate_hz: t.rate_hz,
+        max_gap_s: t.max_gap_s,
+        ..ResampleConfig::default()
+    };
+    Pipeline::new(extract, resample)
+        .map_err(|e| anyhow::anyhow!("telemetry.rate_hz / telemetry.max_gap_s: {e}"))
+}
+
 pub(super) struct Daemon {
     cfg: Config,
     started: Instant,
@@ -74,19 +94,7 @@ impl Daemon {
         worker: InferenceWorker,
     ) -> anyhow::Result<Daemon> {
         let t = &cfg.telemetry;
-        let extract = ExtractConfig {
-            gyro_source: t.gyro_source,
-            // The link already keeps only the autopilot's system.
-            system_id: None,
-            component_id: Some(cfg.link.autopilot_component),
-        };
-        let resample = ResampleConfig {
-            rate_hz: t.rate_hz,
-            max_gap_s: t.max_gap_s,
-            ..ResampleConfig::default()
-        };
-        let pipeline = Pipeline::new(extract, resample)
-            .map_err(|e| anyhow::anyhow!("telemetry.rate_hz / telemetry.max_gap_s: {e}"))?;
+        let pipeline = telemetry_pipeline(&cfg)?;
         let needed = [
             (ATTITUDE_DATA::ID, "ATTITUDE"),
             (SERVO_OUTPUT_RAW_DATA::ID, "SERVO_OUTPUT_RAW"),
