@@ -31,6 +31,25 @@ fn small_dataset(flights: &[uavdiag::series::FlightSeries]) -> Dataset {
     Dataset::build(flights, &cfg).expect("dataset")
 }
 
+/// The paper's network with valid padding (what the daemon streams).
+fn valid_model() -> ModelConfig {
+    ModelConfig {
+        temporal_padding: TemporalPadding::Valid,
+        ..ModelConfig::default()
+    }
+}
+
+/// A short, quiet run: `epochs` epochs of batch 16, no early stop.
+fn quick(epochs: usize) -> TrainConfig {
+    TrainConfig {
+        epochs,
+        batch_size: 16,
+        patience: 0,
+        progress: false,
+        ..TrainConfig::default()
+    }
+}
+
 #[test]
 fn tiny_training_lowers_the_loss_and_round_trips() {
     let train_flights = flights(100..104);
@@ -42,17 +61,8 @@ fn tiny_training_lowers_the_loss_and_round_trips() {
         "only {} training windows",
         examples.len()
     );
-    let model_cfg = ModelConfig {
-        temporal_padding: TemporalPadding::Valid,
-        ..ModelConfig::default()
-    };
-    let cfg = TrainConfig {
-        epochs: 4,
-        batch_size: 16,
-        patience: 0,
-        progress: false,
-        ..TrainConfig::default()
-    };
+    let model_cfg = valid_model();
+    let cfg = quick(4);
     let provenance = Provenance {
         data: "tests/train_small.rs".into(),
         seed: 0,
@@ -124,23 +134,12 @@ fn the_same_seed_trains_the_same_model() {
     let ds = small_dataset(&fl);
     let examples = ds.subset_flights(&[0, 1]);
     let run = |seed: u64| {
-        let cfg = TrainConfig {
-            epochs: 1,
-            batch_size: 16,
-            patience: 0,
-            progress: false,
-            seed,
-            ..TrainConfig::default()
-        };
-        let model_cfg = ModelConfig {
-            temporal_padding: TemporalPadding::Valid,
-            ..ModelConfig::default()
-        };
+        let cfg = TrainConfig { seed, ..quick(1) };
         train::train(
             &ds,
             &examples,
             &[],
-            &model_cfg,
+            &valid_model(),
             &cfg,
             None,
             10.0,
@@ -169,17 +168,8 @@ fn flight_split_keeps_every_flight_on_one_side() {
 fn training_can_start_from_a_saved_model() {
     let fl = flights(400..403);
     let ds = small_dataset(&fl);
-    let valid = ModelConfig {
-        temporal_padding: TemporalPadding::Valid,
-        ..ModelConfig::default()
-    };
-    let cfg = TrainConfig {
-        epochs: 1,
-        batch_size: 16,
-        patience: 0,
-        progress: false,
-        ..TrainConfig::default()
-    };
+    let valid = valid_model();
+    let cfg = quick(1);
     let first = train::train(
         &ds,
         &ds.subset_flights(&[0, 1]),
