@@ -19,7 +19,7 @@ run() { # name, eval args...
   local name=$1; shift
   "$BIN" eval "$MODEL" "$@" --json "$OUT/$name.json" --png "$OUT/$name.png" > "$OUT/$name.txt"
   echo "== $name: $*"
-  tail -n 4 "$OUT/$name.txt"
+  grep -E "^(accuracy|faulty-variable|healthy windows)" "$OUT/$name.txt"
 }
 
 run heldout-seeds --flights 12 --seed 10000 --duration 120 --profiles manual,mission,mixed --fault-seed 10000

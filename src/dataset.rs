@@ -256,6 +256,19 @@ impl Dataset {
         &self.copies[e.copy].series.samples[e.start..e.start + self.window]
     }
 
+    /// How many ticks of an example's window its copy's fault covers (`None`
+    /// without a single-variable fault).
+    pub fn fault_ticks(&self, e: &Example) -> Option<usize> {
+        let copy = &self.copies[e.copy];
+        let spec = copy.fault.as_ref()?;
+        let rate = copy.series.rate_hz;
+        Some(
+            (e.start..e.start + self.window)
+                .filter(|&i| spec.is_active(i as f64 / rate))
+                .count(),
+        )
+    }
+
     /// Source flight of an example.
     pub fn flight_of(&self, e: &Example) -> usize {
         self.copies[e.copy].flight
@@ -386,13 +399,18 @@ mod tests {
         for e in &ds.examples {
             let copy = &ds.copies[e.copy];
             match (&copy.fault, e.class) {
-                (None, FaultClass::Healthy) => assert!(e.var.is_none()),
+                (None, FaultClass::Healthy) => {
+                    assert!(e.var.is_none());
+                    assert_eq!(ds.fault_ticks(e), None);
+                }
                 (Some(spec), class) => {
                     assert_eq!(spec.class, class);
                     assert_eq!(Some(spec.var), e.var);
                     assert!(!spec.var.info().derived);
                     let onset = (spec.onset_s * 10.0).ceil() as usize;
-                    assert!(e.start + 100 - onset.max(e.start) >= cfg.min_fault_ticks);
+                    let covered = e.start + 100 - onset.max(e.start);
+                    assert!(covered >= cfg.min_fault_ticks);
+                    assert_eq!(ds.fault_ticks(e), Some(covered));
                 }
                 other => panic!("mislabelled example {other:?}"),
             }

@@ -4,6 +4,7 @@
 
 use serde::Serialize;
 
+use crate::breakdown::FaultBreakdown;
 use crate::classes::{FaultClass, N_CLASSES};
 use crate::variables::Var;
 
@@ -30,6 +31,9 @@ pub struct Confusion {
     pub healthy_alarms: u64,
     /// Highest fault probability seen on a healthy window.
     pub healthy_max_fault_prob: f64,
+    /// Faulty windows by variable and coverage (filled by the caller that
+    /// knows them, e.g. `train::evaluate`).
+    pub faulty: FaultBreakdown,
 }
 
 impl Confusion {

@@ -406,6 +406,10 @@ pub fn evaluate(
             let fault_prob = 1.0 - inf.class_probs[FaultClass::Healthy.index()];
             let var = e.var.map(|v| (v, inf.variable().0));
             conf.add(e.class, pred, fault_prob, alarm_threshold, var);
+            if let (Some((v, named)), Some(ticks)) = (var, ds.fault_ticks(e)) {
+                conf.faulty
+                    .add(v, e.class, ticks, pred == e.class, named == v);
+            }
         }
     }
     Ok(conf)

@@ -410,6 +410,9 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
             args.source.describe(),
             conf.to_text()
         );
+        if !conf.faulty.is_empty() {
+            println!("{}", conf.faulty.to_text(ds.window));
+        }
         if let Some(p) = &args.png {
             let p = if models.len() > 1 {
                 png_for(p, path)
@@ -437,6 +440,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
                     "model": path.display().to_string(),
                     "padding": diag.meta().config.temporal_padding,
                     "metrics": summary(conf),
+                    "faulty_windows": conf.faulty.to_json(ds.window),
                 })
             })
             .collect();

@@ -106,6 +106,26 @@ fn tiny_training_lowers_the_loss_and_round_trips() {
     let test_ds = small_dataset(&held_out);
     let conf = train::evaluate(&loaded, &test_ds, &test_ds.examples, 0.9).expect("eval");
     assert_eq!(conf.total() as usize, test_ds.len());
+    // Every faulty window is in the breakdown once by variable and once by
+    // coverage, with the same right answers as the matrix and variable tally.
+    let by_var: Vec<_> = uavdiag::variables::Var::ALL
+        .iter()
+        .map(|&v| conf.faulty.by_var(v))
+        .collect();
+    let by_cov = &conf.faulty.by_coverage;
+    let faulty = test_ds.examples.iter().filter(|e| e.var.is_some()).count() as u64;
+    assert!(faulty > 0);
+    assert_eq!(by_var.iter().map(|t| t.windows).sum::<u64>(), faulty);
+    assert_eq!(by_cov.iter().map(|t| t.windows).sum::<u64>(), faulty);
+    assert_eq!(
+        by_var.iter().map(|t| t.var_correct).sum::<u64>(),
+        conf.var_correct
+    );
+    let class_ok: u64 = (1..6).map(|i| conf.matrix[i][i]).sum();
+    assert_eq!(
+        by_cov.iter().map(|t| t.class_correct).sum::<u64>(),
+        class_ok
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
