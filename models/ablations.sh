@@ -20,6 +20,12 @@ DURATION=${DURATION:-120}
 EPOCHS=${EPOCHS:-6}
 PROTOCOL=${PROTOCOL:-paper}
 PADDING=${PADDING:-same}
+# Optional window cutting for training (empty: the protocol's defaults), e.g.
+# STRIDE=100 HEALTHY_STRIDE=100 FAULTS_PER_FLIGHT=8 as the shipped model uses.
+cut=()
+[ -n "${STRIDE:-}" ] && cut+=(--stride "$STRIDE")
+[ -n "${HEALTHY_STRIDE:-}" ] && cut+=(--healthy-stride "$HEALTHY_STRIDE")
+[ -n "${FAULTS_PER_FLIGHT:-}" ] && cut+=(--faults-per-flight "$FAULTS_PER_FLIGHT")
 export RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-1}
 BIN=${BIN:-target/release/uavdiag}
 [ -x "$BIN" ] || cargo build --release
@@ -41,7 +47,7 @@ for d in "${datasets[@]}"; do
     if [ ! -f "$model" ]; then
       # shellcheck disable=SC2086
       "$BIN" train --protocol "$PROTOCOL" --padding "$PADDING" $flag --profiles "$profile" \
-        --flights "$FLIGHTS" --seed "$seed" --duration "$DURATION" \
+        --flights "$FLIGHTS" --seed "$seed" --duration "$DURATION" "${cut[@]}" \
         --epochs "$EPOCHS" --patience 0 --quiet --out "$model" > "$OUT/$PROTOCOL-$profile-$name.train.txt"
     fi
     "$BIN" eval "$model" --protocol "$PROTOCOL" --profiles "$profile" \
