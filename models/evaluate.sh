@@ -23,6 +23,9 @@ run() { # name, eval args...
 }
 
 run heldout-seeds --flights 12 --seed 10000 --duration 120 --profiles manual,mission,mixed --fault-seed 10000
+# The same seeds with 40 faulted copies per flight (480 faults): enough per
+# variable and class for the breakdown table of the card.
+run heldout-seeds-40faults --flights 12 --seed 10000 --duration 120 --profiles manual,mission,mixed --fault-seed 10000 --faults-per-flight 40
 run heldout-hover --flights 6 --seed 20000 --duration 120 --profiles hover --fault-seed 20000
 if [ -f "$REAL" ]; then
   run real-tlog --flights 0 --log "$REAL" --faults-per-flight 60 --fault-seed 30000
