@@ -138,7 +138,15 @@ fn draw_panel(
         .bold_line_style(GRID)
         .axis_style(INK)
         .x_desc("epoch")
-        .x_label_formatter(&|e: &f64| format!("{e:.0}"))
+        // Epochs are whole: a tick between two epochs gets no label (it
+        // would round to a repeated number).
+        .x_label_formatter(&|e: &f64| {
+            if (e - e.round()).abs() < 1e-6 {
+                format!("{e:.0}")
+            } else {
+                String::new()
+            }
+        })
         .y_label_formatter(&y_fmt)
         .label_style(text(14).color(&INK))
         .axis_desc_style(text(15).color(&INK))
