@@ -16,12 +16,16 @@ cd "$(dirname "$0")/.."
 OUT=${1:-out/ablations}
 FLIGHTS=${FLIGHTS:-6}          # training flights per dataset
 TEST_FLIGHTS=${TEST_FLIGHTS:-3} # held-out flights per dataset
+# Onboard: faulted copies per held-out flight (empty: eval's default, 10).
+TEST_FAULTS_PER_FLIGHT=${TEST_FAULTS_PER_FLIGHT:-}
 DURATION=${DURATION:-120}
 EPOCHS=${EPOCHS:-6}
 PROTOCOL=${PROTOCOL:-paper}
 PADDING=${PADDING:-same}
 # Optional window cutting for training (empty: the protocol's defaults), e.g.
 # STRIDE=100 HEALTHY_STRIDE=100 FAULTS_PER_FLIGHT=8 as the shipped model uses.
+test_cut=()
+[ -n "$TEST_FAULTS_PER_FLIGHT" ] && test_cut+=(--faults-per-flight "$TEST_FAULTS_PER_FLIGHT")
 cut=()
 [ -n "${STRIDE:-}" ] && cut+=(--stride "$STRIDE")
 [ -n "${HEALTHY_STRIDE:-}" ] && cut+=(--healthy-stride "$HEALTHY_STRIDE")
@@ -51,7 +55,7 @@ for d in "${datasets[@]}"; do
         --epochs "$EPOCHS" --patience 0 --quiet --out "$model" > "$OUT/$PROTOCOL-$profile-$name.train.txt"
     fi
     "$BIN" eval "$model" --protocol "$PROTOCOL" --profiles "$profile" \
-      --flights "$TEST_FLIGHTS" --seed $((seed + 500)) --duration "$DURATION" \
+      --flights "$TEST_FLIGHTS" --seed $((seed + 500)) --duration "$DURATION" "${test_cut[@]}" \
       --json "$OUT/$PROTOCOL-$profile-$name.eval.json" > "$OUT/$PROTOCOL-$profile-$name.eval.txt"
   done
 done
