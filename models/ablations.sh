@@ -4,8 +4,9 @@
 # layer, on three datasets of different flights (manual, mission and mixed
 # profiles), each evaluated on held-out flights (other seeds) of its own
 # profile. Prints a Markdown table. PROTOCOL=onboard PADDING=valid run the
-# same three under the onboard protocol (far more windows per flight: budget
-# hours at the default scale).
+# same three under the onboard protocol; the README's onboard table used
+# FLIGHTS=36 STRIDE=100 HEALTHY_STRIDE=100 FAULTS_PER_FLIGHT=8 TEST_FLIGHTS=6
+# TEST_FAULTS_PER_FLIGHT=40 (about 75 min, the three datasets in parallel).
 #
 #   models/ablations.sh [OUT_DIR]      (default out/ablations)
 #

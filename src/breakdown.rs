@@ -4,6 +4,7 @@
 use serde::Serialize;
 
 use crate::classes::{FaultClass, N_CLASSES};
+use crate::metrics::ratio;
 use crate::variables::{Var, N_VARS};
 
 /// Lower edges (ticks of the window the fault covers) of the coverage bins;
@@ -52,8 +53,9 @@ pub struct FaultBreakdown {
 }
 
 impl FaultBreakdown {
-    /// One faulty window: its faulted variable, how many of its ticks the
-    /// fault covers, and whether class and variable were named right.
+    /// One faulty window: its faulted variable and true class, how many of
+    /// its ticks the fault covers, and whether class and variable were named
+    /// right.
     pub fn add(
         &mut self,
         var: Var,
@@ -144,32 +146,33 @@ impl FaultBreakdown {
                 "variable_accuracy": t.var_accuracy(),
             })
         };
+        let by_variable: Vec<serde_json::Value> = Var::ALL
+            .iter()
+            .filter(|&&v| self.by_var(v).windows > 0)
+            .map(|&v| {
+                let mut r = row(v.name().to_string(), &self.by_var(v));
+                let by_class: serde_json::Map<String, serde_json::Value> = FaultClass::FAULTS
+                    .iter()
+                    .map(|c| {
+                        let cell = &self.by_var_class[v.index()][c.index()];
+                        (c.name().to_string(), row(c.name().to_string(), cell))
+                    })
+                    .collect();
+                r["by_class"] = by_class.into();
+                r
+            })
+            .collect();
+        let by_coverage: Vec<serde_json::Value> = self
+            .by_coverage
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.windows > 0)
+            .map(|(i, t)| row(Self::coverage_label(i, window), t))
+            .collect();
         serde_json::json!({
-            "by_variable": Var::ALL.iter()
-                .filter(|&&v| self.by_var(v).windows > 0)
-                .map(|&v| {
-                    let mut r = row(v.name().to_string(), &self.by_var(v));
-                    let per_class: serde_json::Map<String, serde_json::Value> = FaultClass::FAULTS
-                        .iter()
-                        .map(|c| (c.name().to_string(), row(c.name().to_string(), &self.by_var_class[v.index()][c.index()])))
-                        .collect();
-                    r["by_class"] = per_class.into();
-                    r
-                })
-                .collect::<Vec<_>>(),
-            "by_coverage_ticks": self.by_coverage.iter().enumerate()
-                .filter(|(_, t)| t.windows > 0)
-                .map(|(i, t)| row(Self::coverage_label(i, window), t))
-                .collect::<Vec<_>>(),
+            "by_variable": by_variable,
+            "by_coverage_ticks": by_coverage,
         })
-    }
-}
-
-fn ratio(a: u64, b: u64) -> f64 {
-    if b == 0 {
-        0.0
-    } else {
-        a as f64 / b as f64
     }
 }
 
@@ -214,5 +217,12 @@ mod tests {
             !text.contains("80–99 ticks"),
             "empty bins are left out: {text}"
         );
+        let json = b.to_json(100);
+        let vars = json["by_variable"].as_array().unwrap();
+        assert_eq!(vars.len(), 2, "{json}");
+        assert_eq!(vars[1]["name"], "ax");
+        assert_eq!(vars[1]["class_accuracy"], 0.5);
+        assert_eq!(vars[1]["by_class"]["lock"]["variable_accuracy"], 1.0);
+        assert_eq!(json["by_coverage_ticks"].as_array().unwrap().len(), 3);
     }
 }

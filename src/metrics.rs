@@ -31,8 +31,8 @@ pub struct Confusion {
     pub healthy_alarms: u64,
     /// Highest fault probability seen on a healthy window.
     pub healthy_max_fault_prob: f64,
-    /// Faulty windows by variable and coverage (filled by the caller that
-    /// knows them, e.g. `train::evaluate`).
+    /// Faulty windows by variable, class and coverage (filled by the caller
+    /// that knows the coverage, e.g. `train::evaluate`).
     pub faulty: FaultBreakdown,
 }
 
@@ -154,7 +154,7 @@ impl Confusion {
     }
 }
 
-fn ratio(a: u64, b: u64) -> f64 {
+pub(crate) fn ratio(a: u64, b: u64) -> f64 {
     if b == 0 {
         0.0
     } else {
