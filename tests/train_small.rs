@@ -50,6 +50,26 @@ fn quick(epochs: usize) -> TrainConfig {
     }
 }
 
+/// `train::train` without validation or checkpoints, at 10 Hz, with an
+/// empty provenance: how most tests here train.
+fn fit(
+    ds: &Dataset,
+    examples: &[dataset::Example],
+    model: &ModelConfig,
+    cfg: &TrainConfig,
+) -> anyhow::Result<train::Trained> {
+    train::train(
+        ds,
+        examples,
+        &[],
+        model,
+        cfg,
+        None,
+        10.0,
+        Provenance::default(),
+    )
+}
+
 #[test]
 fn tiny_training_lowers_the_loss_and_round_trips() {
     let train_flights = flights(100..104);
@@ -121,7 +141,10 @@ fn tiny_training_lowers_the_loss_and_round_trips() {
         by_var.iter().map(|t| t.var_correct).sum::<u64>(),
         conf.var_correct
     );
-    let class_ok: u64 = (1..6).map(|i| conf.matrix[i][i]).sum();
+    let class_ok: u64 = uavdiag::classes::FaultClass::FAULTS
+        .iter()
+        .map(|c| conf.matrix[c.index()][c.index()])
+        .sum();
     assert_eq!(
         by_cov.iter().map(|t| t.class_correct).sum::<u64>(),
         class_ok
@@ -155,17 +178,7 @@ fn the_same_seed_trains_the_same_model() {
     let examples = ds.subset_flights(&[0, 1]);
     let run = |seed: u64| {
         let cfg = TrainConfig { seed, ..quick(1) };
-        train::train(
-            &ds,
-            &examples,
-            &[],
-            &valid_model(),
-            &cfg,
-            None,
-            10.0,
-            Provenance::default(),
-        )
-        .expect("training")
+        fit(&ds, &examples, &valid_model(), &cfg).expect("training")
     };
     let (a, b, c) = (run(5), run(5), run(6));
     assert_eq!(a.history[0].train_loss, b.history[0].train_loss);
@@ -190,17 +203,7 @@ fn training_can_start_from_a_saved_model() {
     let ds = small_dataset(&fl);
     let valid = valid_model();
     let cfg = quick(1);
-    let first = train::train(
-        &ds,
-        &ds.subset_flights(&[0, 1]),
-        &[],
-        &valid,
-        &cfg,
-        None,
-        10.0,
-        Provenance::default(),
-    )
-    .expect("training");
+    let first = fit(&ds, &ds.subset_flights(&[0, 1]), &valid, &cfg).expect("training");
     let dir = std::env::temp_dir().join(format!("uavdiag-train-init-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("first.safetensors");
@@ -214,17 +217,8 @@ fn training_can_start_from_a_saved_model() {
         init: Some(path.clone()),
         ..cfg.clone()
     };
-    let second = train::train(
-        &ds,
-        &ds.subset_flights(&[2]),
-        &[],
-        &valid,
-        &frozen,
-        None,
-        10.0,
-        Provenance::default(),
-    )
-    .expect("training from a model");
+    let second =
+        fit(&ds, &ds.subset_flights(&[2]), &valid, &frozen).expect("training from a model");
     assert_eq!(second.meta.norm_mean, first.meta.norm_mean);
     assert_eq!(second.meta.norm_std, first.meta.norm_std);
     let learned = |t: &train::Trained| -> Vec<(String, Vec<f32>)> {
@@ -240,18 +234,9 @@ fn training_can_start_from_a_saved_model() {
         temporal_padding: TemporalPadding::Same,
         ..ModelConfig::default()
     };
-    let e = train::train(
-        &ds,
-        &ds.subset_flights(&[2]),
-        &[],
-        &same,
-        &frozen,
-        None,
-        10.0,
-        Provenance::default(),
-    )
-    .err()
-    .expect("a config mismatch is refused");
+    let e = fit(&ds, &ds.subset_flights(&[2]), &same, &frozen)
+        .err()
+        .expect("a config mismatch is refused");
     assert!(format!("{e:#}").contains("initial model"), "{e:#}");
     std::fs::remove_dir_all(&dir).ok();
 }
