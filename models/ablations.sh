@@ -6,7 +6,8 @@
 # profile. Prints a Markdown table. PROTOCOL=onboard PADDING=valid run the
 # same three under the onboard protocol; the README's onboard table used
 # FLIGHTS=36 STRIDE=100 HEALTHY_STRIDE=100 FAULTS_PER_FLIGHT=8 TEST_FLIGHTS=6
-# TEST_FAULTS_PER_FLIGHT=40 (about 75 min, the three datasets in parallel).
+# TEST_FAULTS_PER_FLIGHT=40 (here: training about 75 min with the three
+# datasets in parallel, then about 18 min of evaluation).
 #
 #   models/ablations.sh [OUT_DIR]      (default out/ablations)
 #
