@@ -292,7 +292,7 @@ fn main() -> Result<()> {
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {
         std::env::set_var("RAYON_NUM_THREADS", "1");
     }
-    uavdiag::alloc_tuning::keep_large_allocations();
+    uavdiag::model::alloc_tuning::keep_large_allocations();
     if let Some(i) = args.iter().position(|a| a == CHILD_FLAG) {
         return child(&args[i + 1..]);
     }

@@ -3,40 +3,30 @@
 //! Data flows one way:
 //! link → [`telemetry`] (extract, resample, window) → [`model`] (STDGCN) →
 //! [`diagnosis`] (decide, report) → link. The same extraction and resampling
-//! feed training ([`dataset`], [`train`]) from the simulator ([`sim`]) and
+//! feed training ([`training`]) from the simulator ([`sim`]) and
 //! from real logs, so what is trained is what runs.
 
-pub mod alloc_tuning;
+// Shared vocabulary: what a sample, a class, a series and a fault are.
 pub mod classes;
+pub mod faults;
+pub mod graph;
 pub mod series;
-pub mod series_csv;
 pub mod variables;
 
-// The network and its graph.
-pub mod graph;
-pub mod model;
-
-// Flight data.
-pub mod faults;
-pub mod sim;
-pub mod telemetry;
-pub mod vehicle;
-
-// Training and evaluation.
-pub mod breakdown;
-pub mod dataset;
-pub mod flights;
-pub mod metrics;
-pub mod train;
-pub mod train_cli;
-
-// The daemon.
+// The pipeline, in the order data flows through it.
 pub mod config;
 pub mod daemon;
-pub mod diagnose;
 pub mod diagnosis;
 pub mod link;
+pub mod logs;
+pub mod model;
+pub mod telemetry;
 
-pub mod logging;
+// Flights without hardware, training, figures.
 pub mod plot;
-pub mod progress;
+pub mod sim;
+pub mod training;
+pub mod vehicle;
+
+// The subcommands.
+pub mod cli;

@@ -20,53 +20,53 @@ enum Command {
     // Each subcommand's arguments and body live in its own module; add one
     // line here per subcommand.
     /// Draw a flight CSV as PNG: 16 panels, injected faults shaded.
-    Plot(uavdiag::plot::PlotArgs),
+    Plot(uavdiag::cli::plot::PlotArgs),
     /// Ask a running uavdiag for its status over MAVLink and print it.
-    Status(uavdiag::diagnosis::client::StatusArgs),
+    Status(uavdiag::daemon::status_client::StatusArgs),
     /// Show what a log contains and what the import makes of it.
-    Inspect(uavdiag::telemetry::inspect::InspectArgs),
+    Inspect(uavdiag::cli::inspect::InspectArgs),
     /// Fly a simulated quadrotor and report (or record) its telemetry.
-    Sim(uavdiag::sim::cli::SimArgs),
+    Sim(uavdiag::cli::sim::SimArgs),
     /// Print the association graph (--model: the network's shapes and costs).
     Graph(uavdiag::graph::GraphArgs),
     /// Build a labelled dataset from simulated flights and/or logs.
-    Dataset(uavdiag::train_cli::BuildDatasetArgs),
+    Dataset(uavdiag::cli::train::BuildDatasetArgs),
     /// Train an STDGCN (the paper's Table 4 by default).
-    Train(uavdiag::train_cli::TrainArgs),
+    Train(uavdiag::cli::train::TrainArgs),
     /// Evaluate a model on flights it never saw.
-    Eval(uavdiag::train_cli::EvalArgs),
+    Eval(uavdiag::cli::train::EvalArgs),
     /// Run the diagnosis daemon on a MAVLink link until SIGTERM/SIGINT.
     Run(uavdiag::config::RunArgs),
     /// Diagnose a log offline (.tlog, .bin, .log): a timeline of diagnoses.
-    Diagnose(uavdiag::diagnose::DiagnoseArgs),
+    Diagnose(uavdiag::cli::diagnose::DiagnoseArgs),
     /// Re-send a recorded log (.tlog, DataFlash .bin/.log) with its original timing, optionally faulted.
     Replay(uavdiag::vehicle::replay::ReplayArgs),
     /// See it work: a simulated vehicle and the daemon on loopback, faults injected, scored.
-    Demo(uavdiag::vehicle::demo_cli::DemoArgs),
+    Demo(uavdiag::cli::demo::DemoArgs),
 }
 
 fn main() -> ExitCode {
-    uavdiag::alloc_tuning::keep_large_allocations();
+    uavdiag::model::alloc_tuning::keep_large_allocations();
     let cli = Cli::parse();
     // The demo prints its own timeline: its parts log only warnings unless
     // RUST_LOG says otherwise (set before any thread exists).
     if matches!(cli.command, Command::Demo(_)) && std::env::var_os("RUST_LOG").is_none() {
         std::env::set_var("RUST_LOG", "warn");
     }
-    uavdiag::logging::init();
+    uavdiag::cli::logging::init();
     let result = match cli.command {
-        Command::Plot(args) => uavdiag::plot::run_cli(args),
-        Command::Status(args) => uavdiag::diagnosis::client::run_cli(args),
-        Command::Inspect(args) => uavdiag::telemetry::inspect::run_cli(args),
-        Command::Sim(args) => uavdiag::sim::cli::run_cli(args),
+        Command::Plot(args) => uavdiag::cli::plot::run_cli(args),
+        Command::Status(args) => uavdiag::daemon::status_client::run_cli(args),
+        Command::Inspect(args) => uavdiag::cli::inspect::run_cli(args),
+        Command::Sim(args) => uavdiag::cli::sim::run_cli(args),
         Command::Graph(args) => uavdiag::graph::run_cli(args),
-        Command::Dataset(args) => uavdiag::train_cli::run_dataset(args),
-        Command::Train(args) => uavdiag::train_cli::run_train(args),
-        Command::Eval(args) => uavdiag::train_cli::run_eval(args),
+        Command::Dataset(args) => uavdiag::cli::train::run_dataset(args),
+        Command::Train(args) => uavdiag::cli::train::run_train(args),
+        Command::Eval(args) => uavdiag::cli::train::run_eval(args),
         Command::Run(args) => uavdiag::daemon::run_cli(args),
-        Command::Diagnose(args) => uavdiag::diagnose::run_cli(args),
+        Command::Diagnose(args) => uavdiag::cli::diagnose::run_cli(args),
         Command::Replay(args) => uavdiag::vehicle::replay::run_cli(args),
-        Command::Demo(args) => uavdiag::vehicle::demo_cli::run_cli(args),
+        Command::Demo(args) => uavdiag::cli::demo::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

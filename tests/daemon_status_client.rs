@@ -11,7 +11,7 @@ use daemon_common::*;
 use mavlink::dialects::ardupilotmega::MavResult;
 use uavdiag::classes::FaultClass;
 use uavdiag::config::SystemId;
-use uavdiag::diagnosis::client::{query, QueryError};
+use uavdiag::daemon::status_client::{query, QueryError};
 use uavdiag::diagnosis::decide::State;
 use uavdiag::diagnosis::status::DaemonStatus;
 use uavdiag::link::Link;

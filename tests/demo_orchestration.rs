@@ -12,8 +12,8 @@ use std::time::Duration;
 use mavlink::dialects::ardupilotmega::MavSeverity;
 
 use uavdiag::config::{LinkConfig, TelemetryConfig};
+use uavdiag::daemon::requests::StreamRequester;
 use uavdiag::diagnosis::report::statustext;
-use uavdiag::diagnosis::requests::StreamRequester;
 use uavdiag::link::{Link, LinkEvent, Origin};
 use uavdiag::telemetry::extract::ExtractConfig;
 use uavdiag::telemetry::pipeline::Pipeline;

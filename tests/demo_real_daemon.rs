@@ -10,12 +10,12 @@ mod vehicle_common;
 
 use std::path::{Path, PathBuf};
 
-use uavdiag::dataset::{Dataset, DatasetConfig};
-use uavdiag::flights::{simulate_batch, SimBatch};
+use uavdiag::cli::demo::{prepare, run_prepared, DemoArgs};
 use uavdiag::model::{ModelConfig, Provenance, TemporalPadding};
 use uavdiag::sim::Profile;
-use uavdiag::train::{self, TrainConfig};
-use uavdiag::vehicle::demo_cli::{prepare, run_prepared, DemoArgs};
+use uavdiag::training::dataset::{Dataset, DatasetConfig};
+use uavdiag::training::flights::{simulate_batch, SimBatch};
+use uavdiag::training::train::{self, TrainConfig};
 use uavdiag::vehicle::demo_score::Report;
 
 struct TempDir(PathBuf);

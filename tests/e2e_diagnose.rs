@@ -16,16 +16,16 @@ use std::time::Duration;
 
 use e2e_common::*;
 use uavdiag::classes::FaultClass;
-use uavdiag::daemon::Engine;
-use uavdiag::dataset::{Dataset, Example, FlightCopy};
-use uavdiag::diagnose::{diagnose_ticks, tick_times, tlog_arming, LogTick};
+use uavdiag::cli::diagnose::{diagnose_ticks, tick_times, tlog_arming, LogTick};
 use uavdiag::diagnosis::report;
 use uavdiag::faults::{self, FaultSpec};
+use uavdiag::logs::import::{import_file, ImportConfig};
+use uavdiag::model::Engine;
 use uavdiag::model::{ModelConfig, Provenance, TemporalPadding};
 use uavdiag::sim::{fly, Profile, SimConfig};
-use uavdiag::telemetry::import::{import_file, ImportConfig};
 use uavdiag::telemetry::resample::Tick;
-use uavdiag::train::{train, TrainConfig};
+use uavdiag::training::dataset::{Dataset, Example, FlightCopy};
+use uavdiag::training::train::{train, TrainConfig};
 use uavdiag::variables::Var;
 
 fn uavdiag(args: &[&str]) -> (bool, String, String) {

@@ -6,10 +6,10 @@ mod import_common;
 
 use mavlink::Message;
 
-use uavdiag::telemetry::dataflash::{DataflashReader, DfItem, DfMessage, DfSource, SkipReason};
-use uavdiag::telemetry::dataflash_text::DataflashTextReader;
-use uavdiag::telemetry::import::{import_file, ImportConfig};
-use uavdiag::telemetry::tlog::{CorruptKind, TlogItem, TlogReader, TlogRecord};
+use uavdiag::logs::dataflash::{DataflashReader, DfItem, DfMessage, DfSource, SkipReason};
+use uavdiag::logs::dataflash_text::DataflashTextReader;
+use uavdiag::logs::import::{import_file, ImportConfig};
+use uavdiag::logs::tlog::{CorruptKind, TlogItem, TlogReader, TlogRecord};
 
 fn real(name: &str) -> Vec<u8> {
     std::fs::read(import_common::real(name)).unwrap()

@@ -13,8 +13,8 @@ use std::process::Command;
 
 use import_common::real;
 use serde_json::Value;
+use uavdiag::logs::import::{import_file, ImportConfig, ImportReport};
 use uavdiag::series::FlightSeries;
-use uavdiag::telemetry::import::{import_file, ImportConfig, ImportReport};
 use uavdiag::telemetry::resample::Group;
 use uavdiag::variables::{Var, N_VARS};
 
@@ -259,8 +259,8 @@ fn dataflash_text_headline_numbers() {
 
 #[test]
 fn the_tlog_names_what_to_try_when_its_gyro_source_is_absent() {
+    use uavdiag::logs::import::ImportError;
     use uavdiag::telemetry::extract::ImuSource;
-    use uavdiag::telemetry::import::ImportError;
     let mut cfg = ImportConfig::default();
     cfg.extract.gyro_source = ImuSource::HighresImu;
     match import_file(&real(TLOG), &cfg) {

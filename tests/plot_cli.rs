@@ -5,8 +5,8 @@ mod plot_support;
 use std::process::Command;
 
 use plot_support::{flight, out_dir, with_bias, Png};
+use uavdiag::logs::series_csv::write_csv;
 use uavdiag::plot::FLIGHT_SIZE;
-use uavdiag::series_csv::write_csv;
 use uavdiag::variables::Var;
 
 fn uavdiag() -> Command {

@@ -5,8 +5,8 @@ mod plot_support;
 
 use plot_support::{flight, out_dir};
 use proptest::prelude::*;
+use uavdiag::logs::series_csv::{from_reader, header, read_csv, to_writer, write_csv, CsvError};
 use uavdiag::series::FlightSeries;
-use uavdiag::series_csv::{from_reader, header, read_csv, to_writer, write_csv, CsvError};
 use uavdiag::variables::N_VARS;
 
 fn to_string(f: &FlightSeries) -> String {

@@ -10,7 +10,7 @@ use std::f64::consts::{PI, TAU};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use vehicle_common::*;
 
-use uavdiag::telemetry::import::{import_file, series_from_messages, ImportConfig};
+use uavdiag::logs::import::{import_file, series_from_messages, ImportConfig};
 use uavdiag::variables::{Var, N_VARS};
 use uavdiag::vehicle::link::VehicleLink;
 use uavdiag::vehicle::replay::{replay, ReplayConfig};

@@ -12,7 +12,7 @@ use mavlink::Message;
 use tokio::io::AsyncReadExt;
 use vehicle_common::*;
 
-use uavdiag::telemetry::tlog::{TlogItem, TlogReader, TlogRecord, TlogStats};
+use uavdiag::logs::tlog::{TlogItem, TlogReader, TlogRecord, TlogStats};
 use uavdiag::variables::Var;
 use uavdiag::vehicle::healthy_std;
 use uavdiag::vehicle::link::VehicleLink;

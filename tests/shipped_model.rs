@@ -7,11 +7,11 @@
 
 use std::path::Path;
 
-use uavdiag::dataset::{Dataset, DatasetConfig};
-use uavdiag::flights::{self, SimBatch};
 use uavdiag::model::{Diagnoser, TemporalPadding};
 use uavdiag::sim::Profile;
-use uavdiag::train;
+use uavdiag::training::dataset::{Dataset, DatasetConfig};
+use uavdiag::training::flights::{self, SimBatch};
+use uavdiag::training::train;
 
 /// Window accuracy floor on the fresh flights (see models/README.md).
 const ACCURACY_FLOOR: f64 = 0.38;

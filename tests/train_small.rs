@@ -2,11 +2,11 @@
 //! model loads back and says the same thing, and evaluation runs on a flight
 //! that was never trained on.
 
-use uavdiag::dataset::{self, Dataset, DatasetConfig};
-use uavdiag::flights::{self, SimBatch};
 use uavdiag::model::{Diagnoser, ModelConfig, Provenance, TemporalPadding};
 use uavdiag::sim::Profile;
-use uavdiag::train::{self, TrainConfig};
+use uavdiag::training::dataset::{self, Dataset, DatasetConfig};
+use uavdiag::training::flights::{self, SimBatch};
+use uavdiag::training::train::{self, TrainConfig};
 
 fn flights(seeds: std::ops::Range<u64>) -> Vec<uavdiag::series::FlightSeries> {
     flights::simulate_batch(

@@ -11,7 +11,7 @@ use mavlink::dialects::ardupilotmega::MavMessage;
 use vehicle_common::*;
 
 use uavdiag::faults::FaultSpec;
-use uavdiag::telemetry::tlog::{TlogItem, TlogReader, TlogRecord};
+use uavdiag::logs::tlog::{TlogItem, TlogReader, TlogRecord};
 use uavdiag::variables::Var;
 use uavdiag::vehicle::healthy_std;
 use uavdiag::vehicle::link::VehicleLink;

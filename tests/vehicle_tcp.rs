@@ -13,7 +13,7 @@ use mavlink::{Message, MessageData};
 use vehicle_common::*;
 
 use uavdiag::config::{LinkConfig, TelemetryConfig};
-use uavdiag::diagnosis::requests::{Outcome, StreamRequester};
+use uavdiag::daemon::requests::{Outcome, StreamRequester};
 use uavdiag::link::{Link, LinkEvent, Origin};
 use uavdiag::vehicle::link::VehicleLink;
 use uavdiag::vehicle::sim_vehicle::{self, SimVehicleConfig, VehicleObserver};

@@ -19,9 +19,14 @@
 //! slow step never stalls the link. The same [`Diagnostician`] runs offline
 //! in `uavdiag diagnose`.
 
-pub mod diagnostician;
-pub mod engine;
+pub mod health;
+pub mod host;
+pub mod latency;
+pub mod rates;
+pub mod requests;
 mod service;
+pub mod stale;
+pub mod status_client;
 pub mod worker;
 
 use std::future::Future;
@@ -31,9 +36,8 @@ use tracing::info;
 
 use crate::config::{Config, RunArgs};
 use crate::link::Link;
+use crate::model::Engine;
 
-pub use diagnostician::{heartbeat_armed, Diagnostician, InferRequest, TickStep};
-pub use engine::{Engine, EngineError, EngineInput, InferError, Streaming};
 pub use service::telemetry_pipeline;
 
 /// Run the daemon until `shutdown` resolves (SIGTERM/SIGINT in `uavdiag run`).
@@ -42,7 +46,7 @@ pub async fn run(
     shutdown: impl std::future::Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
     cfg.validate()?;
-    let threads = engine::set_inference_threads(cfg.model.threads);
+    let threads = crate::model::engine::set_inference_threads(cfg.model.threads);
     let engine = Engine::for_config(&cfg)?;
     info!(
         "model {} ({}, {} samples at {} Hz), {threads} inference thread(s)",
@@ -66,7 +70,7 @@ pub async fn run(
 pub fn run_cli(args: RunArgs) -> anyhow::Result<()> {
     let cfg: Config = args.resolve()?;
     // Before any thread exists: candle reads it when its pool starts.
-    engine::set_inference_threads(cfg.model.threads);
+    crate::model::engine::set_inference_threads(cfg.model.threads);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

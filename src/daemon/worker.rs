@@ -11,8 +11,8 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::mpsc;
 
-use super::diagnostician::InferRequest;
-use super::engine::{Engine, EngineInput};
+use crate::diagnosis::diagnostician::InferRequest;
+use crate::model::engine::{Engine, EngineInput};
 use crate::model::Inference;
 use crate::telemetry::window::Window;
 use crate::variables::Sample;

@@ -1,14 +1,11 @@
-//! From inferences to what goes back on the link: the decision state machine,
-//! the messages that report it, answers to requests, and the status client.
+//! From inferences to what goes back on the link, with no socket: the
+//! per-tick diagnostician, the decision state machine, the messages that
+//! report it, the status it answers with, and how often it speaks.
 
-pub mod client;
 pub mod decide;
-pub mod health;
-pub mod host;
-pub mod latency;
+pub mod diagnostician;
 pub mod pacing;
-pub mod rates;
 pub mod report;
-pub mod requests;
-pub mod stale;
 pub mod status;
+
+pub use diagnostician::{heartbeat_armed, Diagnostician, InferRequest, TickStep};

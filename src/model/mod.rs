@@ -19,9 +19,11 @@
 //! - The faulty-variable head (ours, not the paper's) is one linear
 //!   `head_channels → 1` shared by all nodes on the pooled features.
 
+pub mod alloc_tuning;
 pub mod config;
 pub mod diagnoser;
 pub mod difference;
+pub mod engine;
 pub mod error;
 pub mod gated_conv;
 pub mod graph_conv;
@@ -43,6 +45,7 @@ pub use output::Inference;
 
 pub use config::{ModelConfig, TemporalPadding};
 pub use diagnoser::Diagnoser;
+pub use engine::{Engine, EngineError, EngineInput, InferError, Streaming};
 pub use error::ModelError;
 pub use network::{a_hat, Stdgcn};
 pub use seeded_init::seeded_var_builder;

@@ -7,7 +7,6 @@
 //! constants) so that figures of one kind compare side by side.
 
 mod canvas;
-mod cli;
 mod confusion;
 mod curves;
 mod flight;
@@ -19,7 +18,6 @@ mod span;
 mod timeline;
 
 pub use canvas::FONT;
-pub use cli::{run_cli, PlotArgs};
 pub use confusion::{confusion_size, plot_confusion};
 pub use curves::{plot_training_curves, EpochStats, CURVES_SIZE};
 pub use flight::{plot_flight, FLIGHT_SIZE};

@@ -18,7 +18,6 @@
 
 pub mod airframe;
 pub mod attitude_control;
-pub mod cli;
 pub mod config;
 pub mod controller;
 pub mod dynamics;

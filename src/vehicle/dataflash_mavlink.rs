@@ -20,8 +20,8 @@ use mavlink::dialects::ardupilotmega::{
     RAW_IMU_DATA, SERVO_OUTPUT_RAW_DATA,
 };
 
-use crate::telemetry::dataflash::{DfItem, DfSource, DfStats};
-use crate::telemetry::dataflash_extract::{DfConfig, DfExtractor};
+use crate::logs::dataflash::{DfItem, DfSource, DfStats};
+use crate::logs::dataflash_extract::{DfConfig, DfExtractor};
 use crate::telemetry::observation::{Observation, Reading};
 
 const GRAVITY: f64 = 9.80665;

@@ -19,7 +19,7 @@ use super::demo_score::{self, Announcement, Score};
 use super::demo_timeline::Timeline;
 use super::link::VehicleLink;
 use super::sim_vehicle::{self, SimRunSummary, SimVehicleConfig, VehicleObserver};
-use crate::diagnosis::client;
+use crate::daemon::status_client;
 use crate::diagnosis::status::StatusReport;
 use crate::faults::FaultSpec;
 use crate::sim::{Profile, SimConfig};

@@ -8,8 +8,8 @@ use std::path::Path;
 use anyhow::Context;
 use mavlink::MavHeader;
 
+use crate::logs::import::{import_file, series_from_messages, ImportConfig};
 use crate::sim::{fly, SimConfig, StreamRates};
-use crate::telemetry::import::{import_file, series_from_messages, ImportConfig};
 use crate::variables::N_VARS;
 
 fn import_config(tick_hz: f64) -> ImportConfig {

@@ -21,7 +21,6 @@
 pub mod commands;
 pub mod dataflash_mavlink;
 pub mod demo;
-pub mod demo_cli;
 pub mod demo_score;
 pub mod demo_timeline;
 pub mod field_faults;
@@ -29,6 +28,5 @@ pub mod healthy_std;
 pub mod link;
 pub mod pacer;
 pub mod replay;
-pub mod sim_cli;
 pub mod sim_vehicle;
 pub mod streams;

@@ -28,11 +28,11 @@ use super::healthy_std;
 use super::link::{VehicleLink, VehicleLinkStats};
 use super::pacer::Pacer;
 use crate::faults::FaultSpec;
-use crate::telemetry::dataflash::{DataflashReader, DfStats};
-use crate::telemetry::dataflash_extract::DfConfig;
-use crate::telemetry::dataflash_text::DataflashTextReader;
-use crate::telemetry::import::{detect_format, LogFormat};
-use crate::telemetry::tlog::{TlogItem, TlogReader, TlogStats};
+use crate::logs::dataflash::{DataflashReader, DfStats};
+use crate::logs::dataflash_extract::DfConfig;
+use crate::logs::dataflash_text::DataflashTextReader;
+use crate::logs::import::{detect_format, LogFormat};
+use crate::logs::tlog::{TlogItem, TlogReader, TlogStats};
 
 #[derive(Debug, Clone)]
 pub struct ReplayConfig {

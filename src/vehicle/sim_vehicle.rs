@@ -33,8 +33,8 @@ use super::link::{LinkTx, VehicleLink, VehicleLinkStats};
 use super::pacer::Pacer;
 use super::streams::{stream, StreamTable, BASE_HZ};
 use crate::faults::FaultSpec;
+use crate::logs::tlog::TlogWriter;
 use crate::sim::{SimConfig, Simulator, StreamRates};
-use crate::telemetry::tlog::TlogWriter;
 
 /// An autopilot takes a few seconds to boot: silence before its clock restarts.
 pub const REBOOT_SILENCE_S: f64 = 4.0;

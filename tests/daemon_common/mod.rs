@@ -12,8 +12,8 @@ use mavlink::{MavHeader, MavlinkReader, MavlinkVersion, Message};
 use tokio::net::UdpSocket;
 
 use uavdiag::config::{LinkConfig, SystemId};
-use uavdiag::diagnosis::health::Responder;
-use uavdiag::diagnosis::host::HostMonitor;
+use uavdiag::daemon::health::Responder;
+use uavdiag::daemon::host::HostMonitor;
 use uavdiag::diagnosis::status::DaemonStatus;
 use uavdiag::link::{Link, LinkEvent, Origin};
 

@@ -22,12 +22,12 @@ use tokio::time::Instant;
 
 use uavdiag::classes::FaultClass;
 use uavdiag::config::{Config, SystemId};
-use uavdiag::diagnosis::client;
+use uavdiag::daemon::status_client;
 use uavdiag::diagnosis::status::StatusReport;
 use uavdiag::faults::{FaultSpec, FaultState};
+use uavdiag::logs::import::{series_from_messages, ImportConfig};
 use uavdiag::model::{a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn};
 use uavdiag::sim::SimFlight;
-use uavdiag::telemetry::import::{series_from_messages, ImportConfig};
 use uavdiag::variables::{Var, N_VARS};
 
 /// The trained model (the lead ships it).
@@ -613,7 +613,7 @@ pub fn body(text: &str) -> &str {
 /// Writes a simulated flight as a .tlog (system 1, component 1, MAVLink 2),
 /// stamped with the Unix time the flight says.
 pub fn write_tlog(path: &Path, flight: &SimFlight) {
-    use uavdiag::telemetry::tlog::TlogWriter;
+    use uavdiag::logs::tlog::TlogWriter;
     let file = std::fs::File::create(path).unwrap();
     let mut w = TlogWriter::new(std::io::BufWriter::new(file));
     for (seq, (t, msg)) in flight.messages.iter().enumerate() {

@@ -8,14 +8,14 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::dataset::{self, Dataset, DatasetConfig, Example, Protocol};
-use crate::flights::{self, SimBatch};
-use crate::metrics::Confusion;
+use crate::cli::inspect::ImportArgs;
 use crate::model::{self, ModelConfig, Provenance, TemporalPadding};
 use crate::series::FlightSeries;
 use crate::sim::Profile;
-use crate::telemetry::inspect::ImportArgs;
-use crate::train::{self, TrainConfig};
+use crate::training::dataset::{self, Dataset, DatasetConfig, Example, Protocol};
+use crate::training::flights::{self, SimBatch};
+use crate::training::metrics::Confusion;
+use crate::training::train::{self, TrainConfig};
 
 /// Where healthy flights come from.
 #[derive(Args, Debug, Clone)]
@@ -58,7 +58,7 @@ impl FlightSource {
                 .collect();
             paths.sort();
             for p in paths {
-                out.push(crate::series_csv::read_csv(&p)?);
+                out.push(crate::logs::series_csv::read_csv(&p)?);
             }
         } else if self.flights > 0 {
             let profiles = self
@@ -176,7 +176,7 @@ pub fn run_dataset(args: BuildDatasetArgs) -> Result<()> {
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         for (i, f) in flights.iter().enumerate() {
-            crate::series_csv::write_csv(f, dir.join(format!("flight{i:04}.csv")))?;
+            crate::logs::series_csv::write_csv(f, dir.join(format!("flight{i:04}.csv")))?;
         }
         println!("wrote {} flights to {}", flights.len(), dir.display());
     }

@@ -12,8 +12,8 @@ use mavlink::error::MessageReadError;
 use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion, MessageData};
 use tokio::time::Instant;
 
-use super::status::StatusReport;
 use crate::config::check_url;
+use crate::diagnosis::status::StatusReport;
 
 /// Our identity as a ground station: system 255, MAV_COMP_ID_MISSIONPLANNER.
 pub const GCS_IDS: (u8, u8) = (255, 190);

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use crate::faults::FaultSpec;
 use crate::sim::SimConfig;
 
-use super::link::VehicleLink;
-use super::sim_vehicle::{self, SimRunSummary, SimVehicleConfig, VehicleObserver};
+use crate::vehicle::link::VehicleLink;
+use crate::vehicle::sim_vehicle::{self, SimRunSummary, SimVehicleConfig, VehicleObserver};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LiveArgs {

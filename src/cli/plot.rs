@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 
-use super::{plot_flight, ShadedSpan};
-use crate::series_csv::read_csv;
+use crate::logs::series_csv::read_csv;
+use crate::plot::{plot_flight, ShadedSpan};
 use crate::variables::Var;
 
 /// Draw a flight CSV (header t_s,valid,c1,...,az) as a PNG of its 16

@@ -4,8 +4,8 @@
 
 use serde::Serialize;
 
-use crate::breakdown::FaultBreakdown;
 use crate::classes::{FaultClass, N_CLASSES};
+use crate::training::breakdown::FaultBreakdown;
 use crate::variables::Var;
 
 #[derive(Debug, Clone, Default, Serialize)]

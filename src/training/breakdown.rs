@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use crate::classes::{FaultClass, N_CLASSES};
-use crate::metrics::ratio;
+use crate::training::metrics::ratio;
 use crate::variables::{Var, N_VARS};
 
 /// Lower edges (ticks of the window the fault covers) of the coverage bins;

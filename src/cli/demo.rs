@@ -11,12 +11,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use super::demo::{run_demo, DemoPlan, DemoReport};
-use super::demo_score;
 use crate::config::Config;
 use crate::daemon;
 use crate::faults::FaultSpec;
 use crate::model::{Diagnoser, ModelMeta};
+use crate::vehicle::demo::{run_demo, DemoPlan, DemoReport};
+use crate::vehicle::demo_score;
 
 /// Slack on top of the daemon's window and clearing time in which it may
 /// still report a fault that has ended (link, debounce).

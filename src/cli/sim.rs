@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use super::{fly, Outcome, Profile, SimConfig};
+use crate::sim::{fly, Outcome, Profile, SimConfig};
 
 #[derive(Debug, clap::Args)]
 pub struct SimArgs {
@@ -30,7 +30,7 @@ pub struct SimArgs {
     #[arg(long, conflicts_with = "to")]
     pub tlog: Option<PathBuf>,
     #[command(flatten)]
-    pub live: crate::vehicle::sim_cli::LiveArgs,
+    pub live: crate::cli::sim_live::LiveArgs,
 }
 
 impl clap::ValueEnum for Profile {
@@ -65,7 +65,7 @@ pub fn run_cli(args: SimArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     if args.live.to.is_some() {
-        return crate::vehicle::sim_cli::run_cli(cfg, args.live);
+        return crate::cli::sim_live::run_cli(cfg, args.live);
     }
     let started = std::time::Instant::now();
     let flight = fly(cfg)?;

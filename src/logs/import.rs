@@ -18,11 +18,13 @@ use mavlink::{MavHeader, Message};
 use super::dataflash::{DataflashReader, DfItem, DfSource, DfStats, HEAD};
 use super::dataflash_extract::{DfConfig, DfExtractStats, DfExtractor, DfRateSource};
 use super::dataflash_text::DataflashTextReader;
-use super::extract::{ExtractConfig, ExtractStats, ImuSource};
-use super::pipeline::Pipeline;
-use super::resample::{Group, ResampleConfig, ResampleConfigError, ResampleStats, Resampler, Tick};
 use super::tlog::{self, TlogItem, TlogReader, TlogStats};
 use crate::series::FlightSeries;
+use crate::telemetry::extract::{ExtractConfig, ExtractStats, ImuSource};
+use crate::telemetry::pipeline::Pipeline;
+use crate::telemetry::resample::{
+    Group, ResampleConfig, ResampleConfigError, ResampleStats, Resampler, Tick,
+};
 use crate::variables::Var;
 
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -572,8 +574,8 @@ fn missing_dataflash(resampler: &Resampler, report: &ImportReport, cfg: &DfConfi
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::telemetry::dataflash::{encode_fmt, encode_record};
-    use crate::telemetry::tlog::TlogWriter;
+    use crate::logs::dataflash::{encode_fmt, encode_record};
+    use crate::logs::tlog::TlogWriter;
     use mavlink::dialects::ardupilotmega::{
         ATTITUDE_DATA, RAW_IMU_DATA, SCALED_IMU2_DATA, SERVO_OUTPUT_RAW_DATA,
     };

@@ -6,9 +6,9 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use mavlink::MavHeader;
 
+use crate::logs::import::{self, ImportConfig};
 use crate::series::FlightSeries;
 use crate::sim::{self, Profile, SimConfig};
-use crate::telemetry::import::{self, ImportConfig};
 
 /// How a batch of simulated flights is drawn.
 #[derive(Debug, Clone)]
@@ -54,8 +54,8 @@ pub fn simulate(cfg: SimConfig, import_cfg: &ImportConfig) -> Result<FlightSerie
 pub fn simulate_batch(batch: &SimBatch, progress: bool) -> Result<Vec<FlightSeries>> {
     let mut import_cfg = ImportConfig::default();
     import_cfg.resample.rate_hz = batch.rate_hz;
-    let bar =
-        progress.then(|| crate::progress::bar(batch.seeds.clone().count() as u64, "simulating"));
+    let bar = progress
+        .then(|| crate::training::progress::bar(batch.seeds.clone().count() as u64, "simulating"));
     let mut out = Vec::new();
     for (i, seed) in batch.seeds.clone().enumerate() {
         let cfg = SimConfig {

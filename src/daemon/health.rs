@@ -17,8 +17,8 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::MessageData;
 
 use super::host::{onboard_computer_status, HostMonitor};
-use super::report;
-use super::status::{status_values, DaemonStatus};
+use crate::diagnosis::report;
+use crate::diagnosis::status::{status_values, DaemonStatus};
 
 /// A message we send on request.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -6,10 +6,10 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use super::dataflash_extract::DfRateSource;
-use super::extract::ImuSource;
-use super::import::{scan_file, ImportConfig, ImportReport};
-use super::resample::Group;
+use crate::logs::dataflash_extract::DfRateSource;
+use crate::logs::import::{scan_file, ImportConfig, ImportReport};
+use crate::telemetry::extract::ImuSource;
+use crate::telemetry::resample::Group;
 
 /// Import options, shared by every command that reads logs.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -110,7 +110,7 @@ pub fn render(r: &ImportReport) -> String {
     let _ = writeln!(o, "format:   {}", r.format);
     if let (Some(a), Some(b)) = (r.first_time_s, r.last_time_s) {
         let clock = match r.format {
-            super::import::LogFormat::Tlog => "Unix time of the records",
+            crate::logs::import::LogFormat::Tlog => "Unix time of the records",
             _ => "vehicle clock of the records used",
         };
         let _ = writeln!(o, "span:     {a:.3} .. {b:.3} s ({:.1} s, {clock})", b - a);

@@ -19,17 +19,18 @@ use anyhow::{bail, Context};
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 
 use crate::classes::FaultClass;
+use crate::cli::inspect::ImportArgs;
 use crate::config::{Config, DecisionConfig, EngineChoice};
-use crate::daemon::{heartbeat_armed, Diagnostician, Engine, EngineInput};
 use crate::diagnosis::decide::{State, StateChange};
+use crate::diagnosis::{heartbeat_armed, Diagnostician};
 use crate::faults::{self, FaultSpec};
+use crate::logs::import::{import_file, ImportConfig, ImportReport, LogFormat, Segment};
+use crate::logs::tlog::{TlogItem, TlogReader};
+use crate::model::{Engine, EngineInput};
 use crate::plot::{plot_timeline, ShadedSpan, TimelineEntry};
 use crate::series::FlightSeries;
-use crate::telemetry::import::{import_file, ImportConfig, ImportReport, LogFormat, Segment};
-use crate::telemetry::inspect::ImportArgs;
 use crate::telemetry::pipeline::Pipeline;
 use crate::telemetry::resample::Tick;
-use crate::telemetry::tlog::{TlogItem, TlogReader};
 use crate::telemetry::window::WINDOW_LEN;
 
 /// Arguments of `uavdiag diagnose`.

@@ -16,9 +16,9 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::classes::FaultClass;
-use crate::dataset::{Dataset, Example};
-use crate::metrics::Confusion;
 use crate::model::{self, ModelConfig, ModelMeta, Provenance, Stdgcn};
+use crate::training::dataset::{Dataset, Example};
+use crate::training::metrics::Confusion;
 use crate::variables::{Sample, Var, N_VARS};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -309,7 +309,7 @@ fn varmap_load(varmap: &VarMap, path: &Path) -> Result<()> {
 
 fn progress_bar(cfg: &TrainConfig, n: usize) -> Option<ProgressBar> {
     cfg.progress
-        .then(|| crate::progress::bar(n as u64, "epoch"))
+        .then(|| crate::training::progress::bar(n as u64, "epoch"))
 }
 
 /// Inputs and labels of a batch: x [B,T,N], class labels [B], variable

@@ -14,8 +14,8 @@ use std::fmt;
 use std::str::FromStr;
 
 use super::dataflash::{DfFormat, DfMessage, FMT_TYPE};
-use super::observation::{Observation, Reading};
-use super::resample::reading_is_finite;
+use crate::telemetry::observation::{Observation, Reading};
+use crate::telemetry::resample::reading_is_finite;
 
 /// Where DataFlash body rates come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -276,7 +276,7 @@ impl DfExtractor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::telemetry::dataflash::DfValue;
+    use crate::logs::dataflash::DfValue;
 
     fn msg(type_id: u8, values: &[f64]) -> DfMessage {
         DfMessage {

@@ -1,0 +1,10 @@
+//! The subcommands of `uavdiag`: one file each, arguments and body. Only
+//! `main.rs` uses this module; nothing in the library below depends on it.
+pub mod demo;
+pub mod diagnose;
+pub mod inspect;
+pub mod logging;
+pub mod plot;
+pub mod sim;
+pub mod sim_live;
+pub mod train;
