@@ -30,12 +30,13 @@ use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
-use uavdiag::config::Config;
+use uavdiag::daemon::config::Config;
 use uavdiag::daemon::telemetry_pipeline;
 use uavdiag::diagnosis::status::StatusReport;
-use uavdiag::diagnosis::{heartbeat_armed, Diagnostician};
+use uavdiag::diagnosis::Diagnostician;
 use uavdiag::model::TemporalPadding;
 use uavdiag::sim::{fly, Profile, SimConfig, StreamRates};
+use uavdiag::telemetry::arming::heartbeat_armed;
 use uavdiag::telemetry::window::WINDOW_LEN;
 
 mod common;

@@ -11,9 +11,9 @@
 //! UAVDIAG_BENCH_FULL_STEPS (default 300), UAVDIAG_BENCH_STREAM_STEPS
 //! (default 3000). RAYON_NUM_THREADS defaults to 1 here, as in the daemon.
 
-#[path = "../tests/stream_common/counting_alloc.rs"]
+#[path = "../tests/common/counting_alloc.rs"]
 mod counting_alloc;
-#[path = "../tests/stream_common/mod.rs"]
+#[path = "../tests/common/model.rs"]
 mod stream_common;
 
 use std::path::{Path, PathBuf};

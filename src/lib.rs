@@ -14,7 +14,6 @@ pub mod series;
 pub mod variables;
 
 // The pipeline, in the order data flows through it.
-pub mod config;
 pub mod daemon;
 pub mod diagnosis;
 pub mod link;

@@ -22,13 +22,13 @@ enum Command {
     /// Draw a flight CSV as PNG: 16 panels, injected faults shaded.
     Plot(uavdiag::cli::plot::PlotArgs),
     /// Ask a running uavdiag for its status over MAVLink and print it.
-    Status(uavdiag::daemon::status_client::StatusArgs),
+    Status(uavdiag::cli::status::StatusArgs),
     /// Show what a log contains and what the import makes of it.
     Inspect(uavdiag::cli::inspect::InspectArgs),
     /// Fly a simulated quadrotor and report (or record) its telemetry.
     Sim(uavdiag::cli::sim::SimArgs),
     /// Print the association graph (--model: the network's shapes and costs).
-    Graph(uavdiag::graph::GraphArgs),
+    Graph(uavdiag::cli::graph::GraphArgs),
     /// Build a labelled dataset from simulated flights and/or logs.
     Dataset(uavdiag::cli::train::BuildDatasetArgs),
     /// Train an STDGCN (the paper's Table 4 by default).
@@ -36,11 +36,11 @@ enum Command {
     /// Evaluate a model on flights it never saw.
     Eval(uavdiag::cli::train::EvalArgs),
     /// Run the diagnosis daemon on a MAVLink link until SIGTERM/SIGINT.
-    Run(uavdiag::config::RunArgs),
+    Run(uavdiag::cli::run::RunArgs),
     /// Diagnose a log offline (.tlog, .bin, .log): a timeline of diagnoses.
     Diagnose(uavdiag::cli::diagnose::DiagnoseArgs),
     /// Re-send a recorded log (.tlog, DataFlash .bin/.log) with its original timing, optionally faulted.
-    Replay(uavdiag::vehicle::replay::ReplayArgs),
+    Replay(uavdiag::cli::replay::ReplayArgs),
     /// See it work: a simulated vehicle and the daemon on loopback, faults injected, scored.
     Demo(uavdiag::cli::demo::DemoArgs),
 }
@@ -56,16 +56,16 @@ fn main() -> ExitCode {
     uavdiag::cli::logging::init();
     let result = match cli.command {
         Command::Plot(args) => uavdiag::cli::plot::run_cli(args),
-        Command::Status(args) => uavdiag::daemon::status_client::run_cli(args),
+        Command::Status(args) => uavdiag::cli::status::run_cli(args),
         Command::Inspect(args) => uavdiag::cli::inspect::run_cli(args),
         Command::Sim(args) => uavdiag::cli::sim::run_cli(args),
-        Command::Graph(args) => uavdiag::graph::run_cli(args),
+        Command::Graph(args) => uavdiag::cli::graph::run_cli(args),
         Command::Dataset(args) => uavdiag::cli::train::run_dataset(args),
         Command::Train(args) => uavdiag::cli::train::run_train(args),
         Command::Eval(args) => uavdiag::cli::train::run_eval(args),
-        Command::Run(args) => uavdiag::daemon::run_cli(args),
+        Command::Run(args) => uavdiag::cli::run::run_cli(args),
         Command::Diagnose(args) => uavdiag::cli::diagnose::run_cli(args),
-        Command::Replay(args) => uavdiag::vehicle::replay::run_cli(args),
+        Command::Replay(args) => uavdiag::cli::replay::run_cli(args),
         Command::Demo(args) => uavdiag::cli::demo::run_cli(args),
     };
     match result {

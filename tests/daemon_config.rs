@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use uavdiag::config::{Config, ConfigError};
+use uavdiag::daemon::config::{Config, ConfigError};
 
 const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/uavdiag.toml");
 

@@ -2,17 +2,17 @@
 //! (the mavlink crate's own async connection, system 255 component 190) asks
 //! the daemon's parts (link + responder) and checks every reply.
 
-mod daemon_common;
+mod common;
 
 use std::time::Duration;
 
-use daemon_common::*;
+use common::daemon::*;
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavMessage, MavResult, MavSeverity, COMMAND_LONG_DATA,
 };
 use mavlink::{AsyncMavConnection, MavHeader};
 use uavdiag::classes::FaultClass;
-use uavdiag::config::SystemId;
+use uavdiag::daemon::config::SystemId;
 use uavdiag::diagnosis::decide::State;
 use uavdiag::diagnosis::status::DaemonStatus;
 use uavdiag::link::Link;

@@ -2,16 +2,16 @@
 //! peer closes the connection (reporting both as events), and it waits for a
 //! server that is not there yet.
 
-mod daemon_common;
+mod common;
 
 use std::time::Duration;
 
-use daemon_common::*;
+use common::daemon::*;
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{AsyncMavlinkReader, MavHeader, MavlinkVersion};
 use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
 use tokio::net::{TcpListener, TcpStream};
-use uavdiag::config::SystemId;
+use uavdiag::daemon::config::SystemId;
 use uavdiag::diagnosis::decide::State;
 use uavdiag::diagnosis::report;
 use uavdiag::link::{Link, LinkEvent, Origin};

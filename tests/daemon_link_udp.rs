@@ -1,13 +1,13 @@
 //! The link over real UDP sockets on 127.0.0.1, with the mavlink crate's
 //! codec on the other side.
 
-mod daemon_common;
+mod common;
 
 use std::time::Duration;
 
-use daemon_common::*;
+use common::daemon::*;
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavType};
-use uavdiag::config::SystemId;
+use uavdiag::daemon::config::SystemId;
 use uavdiag::diagnosis::decide::State;
 use uavdiag::diagnosis::report;
 use uavdiag::link::{Link, LinkEvent, Origin};

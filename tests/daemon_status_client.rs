@@ -2,15 +2,15 @@
 //! (link + health responder) on 127.0.0.1: the library query, the real
 //! binary's table, and the clear failure when nothing answers.
 
-mod daemon_common;
+mod common;
 
 use std::process::Command;
 use std::time::Duration;
 
-use daemon_common::*;
+use common::daemon::*;
 use mavlink::dialects::ardupilotmega::MavResult;
 use uavdiag::classes::FaultClass;
-use uavdiag::config::SystemId;
+use uavdiag::daemon::config::SystemId;
 use uavdiag::daemon::status_client::{query, QueryError};
 use uavdiag::diagnosis::decide::State;
 use uavdiag::diagnosis::status::DaemonStatus;

@@ -5,13 +5,13 @@
 //! reads exactly zero for a second is DAMAGE. It proves the plumbing, not
 //! the model: `demo_real_daemon.rs` runs the real daemon.
 
-mod vehicle_common;
+mod common;
 
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::MavSeverity;
 
-use uavdiag::config::{LinkConfig, TelemetryConfig};
+use uavdiag::daemon::config::{LinkConfig, TelemetryConfig};
 use uavdiag::daemon::requests::StreamRequester;
 use uavdiag::diagnosis::report::statustext;
 use uavdiag::link::{Link, LinkEvent, Origin};
@@ -107,7 +107,7 @@ fn plan() -> DemoPlan {
 async fn a_diagnosed_fault_is_printed_live_timed_and_scored_as_a_pass() {
     let mut out = Vec::new();
     let report = tokio::time::timeout(
-        vehicle_common::WAIT,
+        common::vehicle::WAIT,
         run_demo(&plan(), |url, stop| rule_daemon(url, stop, None), &mut out),
     )
     .await
@@ -138,7 +138,7 @@ async fn a_diagnosed_fault_is_printed_live_timed_and_scored_as_a_pass() {
 async fn a_false_alarm_fails_the_demo() {
     let mut out = Vec::new();
     let report = tokio::time::timeout(
-        vehicle_common::WAIT,
+        common::vehicle::WAIT,
         run_demo(
             &plan(),
             |url, stop| rule_daemon(url, stop, Some(10.0)),
@@ -163,7 +163,7 @@ async fn a_false_alarm_fails_the_demo() {
 async fn a_daemon_that_fails_ends_the_demo_with_its_error() {
     let mut out = Vec::new();
     let e = tokio::time::timeout(
-        vehicle_common::WAIT,
+        common::vehicle::WAIT,
         run_demo(
             &plan(),
             |_url, _stop| async { Err(anyhow::anyhow!("models/none.safetensors: no such file")) },

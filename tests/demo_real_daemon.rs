@@ -6,10 +6,11 @@
 //! Not accuracy: a model this small may well miss the fault, and the test
 //! does not care which way it goes.
 
-mod vehicle_common;
+mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+use common::tempdir::TempDir;
 use uavdiag::cli::demo::{prepare, run_prepared, DemoArgs};
 use uavdiag::model::{ModelConfig, Provenance, TemporalPadding};
 use uavdiag::sim::Profile;
@@ -17,22 +18,6 @@ use uavdiag::training::dataset::{Dataset, DatasetConfig};
 use uavdiag::training::flights::{simulate_batch, SimBatch};
 use uavdiag::training::train::{self, TrainConfig};
 use uavdiag::vehicle::demo_score::Report;
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        let p = std::env::temp_dir().join(format!("uavdiag-demo-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// A model of a few hundred weights, one epoch on two short hover flights:
 /// what matters is that it is a real weights file the daemon loads.
@@ -113,7 +98,7 @@ async fn the_real_daemon_reports_on_the_link_and_the_demo_scores_it() {
     assert!((prepared.plan.memory_s - 15.0).abs() < 1e-9);
 
     let mut out = Vec::new();
-    let report = tokio::time::timeout(vehicle_common::WAIT, run_prepared(&prepared, &mut out))
+    let report = tokio::time::timeout(common::vehicle::WAIT, run_prepared(&prepared, &mut out))
         .await
         .expect("the demo ends by itself")
         .expect("the system works");

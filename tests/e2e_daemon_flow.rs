@@ -4,11 +4,11 @@
 //! daemon must say at each step — STATUSTEXT, HEARTBEAT, NAMED_VALUE, stream
 //! requests. The trained model's diagnoses are judged in `e2e_faults.rs`.
 
-mod e2e_common;
+mod common;
 
 use std::time::Duration;
 
-use e2e_common::*;
+use common::e2e::*;
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavSeverity, MavState, MavType,
 };

@@ -7,16 +7,14 @@
 //! from a real .tlog's HEARTBEATs; bad fault specs are refused with a clear
 //! message.
 
-mod e2e_common;
-#[path = "import_common/mod.rs"]
-mod import_common;
+mod common;
 
 use std::process::Command;
 use std::time::Duration;
 
-use e2e_common::*;
+use common::e2e::*;
 use uavdiag::classes::FaultClass;
-use uavdiag::cli::diagnose::{diagnose_ticks, tick_times, tlog_arming, LogTick};
+use uavdiag::cli::diagnose::{diagnose_ticks, tick_times, LogTick};
 use uavdiag::diagnosis::report;
 use uavdiag::faults::{self, FaultSpec};
 use uavdiag::logs::import::{import_file, ImportConfig};
@@ -61,9 +59,7 @@ async fn offline_and_live_announce_the_same_diagnoses() {
     let icfg = ImportConfig::default();
     let (series, rep) = import_file(&tlog, &icfg).unwrap();
     let times = tick_times(&series, &rep.segments);
-    let armed = tlog_arming(&tlog, &icfg, series.len())
-        .unwrap()
-        .expect("HEARTBEATs");
+    let armed = rep.armed.clone().expect("HEARTBEATs");
     let mut engine = Engine::load_full(&model).unwrap();
     let ticks = (0..series.len()).map(|i| LogTick {
         tick: Tick {
@@ -118,7 +114,7 @@ fn diagnose_runs_on_real_dataflash_logs_and_draws_the_timeline() {
     let model = dir.file("healthy.safetensors");
     write_model(&model, 10.0, Some(FaultClass::Healthy));
     let png = dir.file("timeline.png");
-    let bin = import_common::real("forum_log_0038_mechanical_failure_quad.bin");
+    let bin = common::data::real("forum_log_0038_mechanical_failure_quad.bin");
     let (ok, out, err) = uavdiag(&[
         "diagnose",
         bin.to_str().unwrap(),
@@ -148,7 +144,7 @@ fn diagnose_runs_on_real_dataflash_logs_and_draws_the_timeline() {
     assert_eq!((img.width(), img.height()), uavdiag::plot::TIMELINE_SIZE);
 
     // The text log with NaN values: rejected, counted, diagnosed around.
-    let log = import_common::real("loganalyzer_nan_ac311_quad.log");
+    let log = common::data::real("loganalyzer_nan_ac311_quad.log");
     let (ok, out, err) = uavdiag(&[
         "diagnose",
         log.to_str().unwrap(),
@@ -164,7 +160,7 @@ fn bad_arguments_are_named() {
     let dir = TempDir::new("badargs");
     let model = dir.file("healthy.safetensors");
     write_model(&model, 10.0, Some(FaultClass::Healthy));
-    let bin = import_common::real("forum_log_0038_mechanical_failure_quad.bin");
+    let bin = common::data::real("forum_log_0038_mechanical_failure_quad.bin");
     let run = |extra: &[&str]| {
         let mut a = vec![
             "diagnose",
@@ -197,12 +193,10 @@ fn bad_arguments_are_named() {
 
 #[test]
 fn arming_is_read_from_a_real_tlog() {
-    let tlog = import_common::real("dronekit_flight_replay_2015-07-05_quad.tlog");
+    let tlog = common::data::real("dronekit_flight_replay_2015-07-05_quad.tlog");
     let icfg = ImportConfig::default();
-    let (series, _) = import_file(&tlog, &icfg).unwrap();
-    let armed = tlog_arming(&tlog, &icfg, series.len())
-        .unwrap()
-        .expect("the tlog has HEARTBEATs");
+    let (_, rep) = import_file(&tlog, &icfg).unwrap();
+    let armed = rep.armed.expect("the tlog has HEARTBEATs");
     let n = armed.len() as f64;
     let yes = armed.iter().filter(|a| **a == Some(true)).count() as f64;
     let no = armed.iter().filter(|a| **a == Some(false)).count() as f64;
@@ -221,10 +215,10 @@ const DRONEKIT_TLOG: &str = "dronekit_flight_replay_2015-07-05_quad.tlog";
 fn tiny_damage_model(path: &std::path::Path) {
     // One candle thread: faster than two for a model this small.
     std::env::set_var("RAYON_NUM_THREADS", "1");
-    let tlog = import_common::real(DRONEKIT_TLOG);
+    let tlog = common::data::real(DRONEKIT_TLOG);
     let icfg = ImportConfig::default();
-    let (series, _) = import_file(&tlog, &icfg).unwrap();
-    let armed = tlog_arming(&tlog, &icfg, series.len()).unwrap().unwrap();
+    let (series, rep) = import_file(&tlog, &icfg).unwrap();
+    let armed = rep.armed.clone().unwrap();
     let mut damaged = series.clone();
     faults::inject(
         &mut damaged,
@@ -340,7 +334,7 @@ fn a_fault_injected_into_a_real_tlog_is_found_there_and_only_there() {
     let dir = TempDir::new("inject");
     let model = dir.file("tiny.safetensors");
     tiny_damage_model(&model);
-    let tlog = import_common::real(DRONEKIT_TLOG);
+    let tlog = common::data::real(DRONEKIT_TLOG);
     let base = [
         "diagnose",
         tlog.to_str().unwrap(),
@@ -431,4 +425,133 @@ fn a_fault_injected_into_a_real_tlog_is_found_there_and_only_there() {
             assert!((x - y).abs() < 1e-5, "{a} vs {b}");
         }
     }
+}
+
+/// `run` and `diagnose` read one config file the same way: on a .tlog whose
+/// autopilot is component 2 (`link.autopilot_component = 2`) with a
+/// non-default `telemetry.max_gap_s`, the daemon's pipeline and per-tick
+/// logic (driven here message by message, the model answering at once as an
+/// idle inference thread does) and `uavdiag diagnose --config` make the same
+/// ticks and the same changes of diagnosis at the same ticks.
+#[test]
+fn run_and_diagnose_map_one_config_to_the_same_diagnoses_tick_by_tick() {
+    use mavlink::dialects::ardupilotmega::MavMessage;
+    use mavlink::{MavHeader, MavlinkVersion};
+    use uavdiag::daemon::telemetry_pipeline;
+    use uavdiag::diagnosis::Diagnostician;
+    use uavdiag::logs::tlog::TlogWriter;
+    use uavdiag::model::EngineInput;
+    use uavdiag::telemetry::arming::heartbeat_armed;
+
+    let dir = TempDir::new("one-config");
+    let flight = fly(SimConfig {
+        seed: 33,
+        duration_s: 40.0,
+        profile: Profile::Hover,
+        takeoff: true,
+        landing: true,
+        ..SimConfig::default()
+    })
+    .unwrap();
+    let header = |seq: usize| MavHeader {
+        system_id: 1,
+        component_id: 2,
+        sequence: seq as u8,
+    };
+    let tlog = dir.file("component2.tlog");
+    let mut w = TlogWriter::new(std::io::BufWriter::new(
+        std::fs::File::create(&tlog).unwrap(),
+    ));
+    for (seq, (t, msg)) in flight.messages.iter().enumerate() {
+        let unix_us = flight.unix_at_boot_us + (t * 1e6).round() as u64;
+        w.write(unix_us, MavlinkVersion::V2, header(seq), msg)
+            .unwrap();
+    }
+    w.flush().unwrap();
+    drop(w);
+    // The old offline mapping (component 1, the default) finds nothing here.
+    assert!(import_file(&tlog, &ImportConfig::default()).is_err());
+
+    let mut cfg = config("udpin:127.0.0.1:14550".into(), &trained_model());
+    cfg.link.autopilot_component = 2;
+    cfg.telemetry.max_gap_s = 0.3;
+    let toml_path = dir.file("uavdiag.toml");
+    std::fs::write(&toml_path, toml::to_string(&cfg).unwrap()).unwrap();
+
+    // Live: the daemon's pipeline for `cfg`, HEARTBEAT → arming, every tick
+    // through the Diagnostician.
+    let mut pipeline = telemetry_pipeline(&cfg).unwrap();
+    let mut engine = Engine::for_config(&cfg.model, cfg.telemetry.rate_hz).unwrap();
+    let mut d = Diagnostician::new(engine.window(), cfg.decision.clone());
+    let mut live = vec![(0usize, d.state().clone())];
+    let mut ticks = 0usize;
+    let mut window = Vec::new();
+    for (seq, (_, msg)) in flight.messages.iter().enumerate() {
+        if let MavMessage::HEARTBEAT(hb) = msg {
+            live.extend(d.set_armed(heartbeat_armed(hb)).map(|c| (ticks, c.to)));
+        }
+        pipeline.push(&header(seq), msg);
+        while let Some(tick) = pipeline.poll() {
+            let step = d.tick(&tick);
+            live.extend(step.change.map(|c| (ticks, c.to)));
+            if let Some(req) = step.infer {
+                d.window().copy_into(&mut window);
+                let input = EngineInput {
+                    window: &window,
+                    run: req.run,
+                    index: req.index,
+                };
+                let inf = engine.infer(&input).unwrap();
+                live.extend(d.inference(&req, &inf).map(|c| (ticks, c.to)));
+            }
+            ticks += 1;
+        }
+    }
+
+    // Offline: the command with the same file.
+    let json = dir.file("timeline.json");
+    let (ok, out, err) = uavdiag(&[
+        "diagnose",
+        tlog.to_str().unwrap(),
+        "--config",
+        toml_path.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}\n{out}");
+    let offline: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(offline["ticks"].as_u64(), Some(ticks as u64), "{out}");
+    let changes = offline["changes"].as_array().unwrap();
+    // A diagnosis as the JSON names it: state, class, variable.
+    type Key = (String, Option<String>, Option<String>);
+    let key = |state: &uavdiag::diagnosis::decide::State| -> Key {
+        use uavdiag::diagnosis::decide::State;
+        match state {
+            State::Fault { class, var, .. } => (
+                "fault".into(),
+                Some(class.name().into()),
+                Some(var.name().into()),
+            ),
+            State::Healthy => ("healthy".into(), Some("healthy".into()), None),
+            other => (other.name().into(), None, None),
+        }
+    };
+    let offline_keys: Vec<(usize, Key)> = changes
+        .iter()
+        .map(|c| {
+            let s = |k: &str| c[k].as_str().map(str::to_string);
+            (
+                c["tick"].as_u64().unwrap() as usize,
+                (s("state").unwrap(), s("class"), s("variable")),
+            )
+        })
+        .collect();
+    let live_keys: Vec<_> = live.iter().map(|(t, s)| (*t, key(s))).collect();
+    eprintln!("{ticks} ticks; live {live_keys:?}\noffline {offline_keys:?}");
+    assert!(
+        live_keys.iter().any(|(_, k)| k.0 == "idle") && live_keys.len() >= 4,
+        "the flight should go through warmup, healthy and idle: {live_keys:?}"
+    );
+    assert_eq!(live_keys, offline_keys);
 }

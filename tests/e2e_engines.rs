@@ -9,22 +9,21 @@
 //! (`model.engine = "auto"`), announces with it, and refuses `"streaming"`
 //! for a same-padding model naming it.
 
-mod e2e_common;
-#[path = "stream_common/mod.rs"]
-mod stream_common;
+mod common;
 
 use std::time::Duration;
 
-use e2e_common::*;
+use common::e2e::*;
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use uavdiag::classes::FaultClass;
-use uavdiag::config::{DecisionConfig, EngineChoice};
+use uavdiag::daemon::config::{DecisionConfig, EngineChoice};
 use uavdiag::diagnosis::decide::StateChange;
-use uavdiag::diagnosis::{heartbeat_armed, Diagnostician};
+use uavdiag::diagnosis::Diagnostician;
 use uavdiag::model::{save, ModelConfig, TemporalPadding};
 use uavdiag::model::{Engine, EngineInput};
 use uavdiag::sim::{fly, Profile, SimConfig};
+use uavdiag::telemetry::arming::heartbeat_armed;
 use uavdiag::telemetry::extract::ExtractConfig;
 use uavdiag::telemetry::pipeline::Pipeline;
 use uavdiag::telemetry::resample::ResampleConfig;
@@ -147,7 +146,7 @@ fn run(msgs: &[(MavHeader, MavMessage)], engine: &mut Engine, stale: std::ops::R
 fn streaming_and_full_window_give_the_same_diagnoses_through_every_reset() {
     let dir = TempDir::new("engines");
     let path = dir.file("valid.safetensors");
-    let (vm, d) = stream_common::random_model(&valid_cfg(), 21);
+    let (vm, d) = common::model::random_model(&valid_cfg(), 21);
     save(&vm, d.meta(), &path).unwrap();
 
     let mut full = Engine::load(&path, EngineChoice::Full).unwrap();
@@ -226,13 +225,20 @@ async fn the_daemon_streams_a_valid_padding_model_and_refuses_to_stream_a_same_p
     assert_eq!(status.ints["st_inf_err"], 0);
     // What `daemon::run` chose for this configuration.
     let cfg = config(format!("udpin:127.0.0.1:{port}"), &valid);
-    assert_eq!(Engine::for_config(&cfg).unwrap().name(), "streaming");
+    assert_eq!(
+        Engine::for_config(&cfg.model, cfg.telemetry.rate_hz)
+            .unwrap()
+            .name(),
+        "streaming"
+    );
 
     let same = dir.file("same.safetensors");
     write_model(&same, 10.0, Some(FaultClass::Drift));
     let mut cfg = config("udpin:127.0.0.1:9".into(), &same);
     cfg.model.engine = EngineChoice::Streaming;
-    let e = Engine::for_config(&cfg).unwrap_err().to_string();
+    let e = Engine::for_config(&cfg.model, cfg.telemetry.rate_hz)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("model.engine = \"streaming\""), "{e}");
     assert!(e.contains(&same.display().to_string()), "{e}");
     assert!(e.contains("valid temporal padding"), "{e}");

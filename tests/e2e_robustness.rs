@@ -4,12 +4,12 @@
 //! fields, other systems' traffic and an autopilot reboot. Each must be
 //! survived, never turn into a fault, and show in `status`.
 
-mod e2e_common;
+mod common;
 
 use std::cell::Cell;
 use std::time::Duration;
 
-use e2e_common::*;
+use common::e2e::*;
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavMessage, MavSeverity, MavState, ATTITUDE_DATA, HEARTBEAT_DATA,
 };

@@ -3,15 +3,15 @@
 //! names both sides (and `uavdiag run` exits non-zero); SIGTERM stops the
 //! binary cleanly.
 
-mod e2e_common;
+mod common;
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use e2e_common::*;
+use common::e2e::*;
 use uavdiag::classes::FaultClass;
 
-async fn start_error(cfg: uavdiag::config::Config) -> String {
+async fn start_error(cfg: uavdiag::daemon::config::Config) -> String {
     let r = tokio::time::timeout(
         Duration::from_secs(10),
         uavdiag::daemon::run(cfg, std::future::pending()),

@@ -2,7 +2,7 @@
 //! a byte flipped. The readers must read up to the damage, count it, pick up
 //! again after it, and lose nothing else.
 
-mod import_common;
+mod common;
 
 use mavlink::Message;
 
@@ -12,7 +12,7 @@ use uavdiag::logs::import::{import_file, ImportConfig};
 use uavdiag::logs::tlog::{CorruptKind, TlogItem, TlogReader, TlogRecord};
 
 fn real(name: &str) -> Vec<u8> {
-    std::fs::read(import_common::real(name)).unwrap()
+    std::fs::read(common::data::real(name)).unwrap()
 }
 
 /// Deterministic bytes that look a little like both formats.

@@ -6,12 +6,12 @@
 //! A second set of checks pins the headline numbers obtained that way, so they
 //! hold without Python too.
 
-mod import_common;
+mod common;
 
 use std::path::Path;
 use std::process::Command;
 
-use import_common::real;
+use common::data::real;
 use serde_json::Value;
 use uavdiag::logs::import::{import_file, ImportConfig, ImportReport};
 use uavdiag::series::FlightSeries;

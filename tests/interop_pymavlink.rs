@@ -8,7 +8,7 @@
 //! `python3` if it has pymavlink; without pymavlink the test fails and says
 //! to run ./test.sh.
 
-mod e2e_common;
+mod common;
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -16,7 +16,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use e2e_common::{write_model, TempDir};
+use common::e2e::{write_model, TempDir};
 use uavdiag::classes::FaultClass;
 
 /// A Python interpreter that can import pymavlink.

@@ -8,13 +8,15 @@
 //! Python is `$UAVDIAG_PYTHON`, else `python3`; it needs numpy (`./test.sh`
 //! sets up a venv with tests/python/requirements.txt).
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
+use common::model::randomize;
 use rand::{Rng, SeedableRng};
-use rand_distr::{Distribution, Normal};
 use uavdiag::model::{
     a_hat, save, Diagnoser, ModelConfig, ModelMeta, Provenance, Stdgcn, TemporalPadding,
 };
@@ -36,34 +38,6 @@ fn require_numpy(py: &str) {
          run ./test.sh (it creates .venv from tests/python/requirements.txt) \
          or set UAVDIAG_PYTHON to a python with numpy"
     );
-}
-
-/// Fills every tensor of the VarMap from a seeded generator.
-fn randomize(vm: &VarMap, seed: u64) {
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let data = vm.data().lock().unwrap();
-    let mut names: Vec<&String> = data.keys().collect();
-    names.sort();
-    for name in names {
-        let var = &data[name];
-        let dims = var.dims().to_vec();
-        let n: usize = dims.iter().product();
-        let fan_in: usize = dims.iter().skip(1).product::<usize>().max(1);
-        let values: Vec<f32> = if name.ends_with("running_mean") {
-            (0..n).map(|_| rng.random_range(-0.5..0.5)).collect()
-        } else if name.ends_with("running_var") {
-            (0..n).map(|_| rng.random_range(0.3..2.0)).collect()
-        } else if name.ends_with("bn.weight") {
-            (0..n).map(|_| rng.random_range(0.5..1.5)).collect()
-        } else if name.ends_with("bias") {
-            (0..n).map(|_| rng.random_range(-0.3..0.3)).collect()
-        } else {
-            let normal = Normal::new(0.0, 1.3 / (fan_in as f32).sqrt()).unwrap();
-            (0..n).map(|_| normal.sample(&mut rng)).collect()
-        };
-        var.set(&Tensor::from_vec(values, dims, &Device::Cpu).unwrap())
-            .unwrap();
-    }
 }
 
 /// Raw windows that look like flight: random walks around plausible levels,

@@ -1,36 +1,20 @@
 //! The weights file and the inference API: save/load round trip, refusal of
 //! every kind of mismatch or damage, input errors, batch = single.
 
+mod common;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
+use common::tempdir::TempDir;
 use rand::{Rng, SeedableRng};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use uavdiag::model::{
     a_hat, save, Diagnoser, ModelConfig, ModelError, ModelMeta, Provenance, Stdgcn, TemporalPadding,
 };
 use uavdiag::variables::{Sample, Var, N_VARS};
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("uavdiag-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-    fn file(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn model(cfg: &ModelConfig) -> (VarMap, Stdgcn) {
     let dev = Device::Cpu;

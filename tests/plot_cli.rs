@@ -1,10 +1,10 @@
 //! `uavdiag plot FLIGHT.csv --fault VAR:START+DUR -o OUT.png`.
 
-mod plot_support;
+mod common;
 
 use std::process::Command;
 
-use plot_support::{flight, out_dir, with_bias, Png};
+use common::plot::{flight, out_dir, with_bias, Png};
 use uavdiag::logs::series_csv::write_csv;
 use uavdiag::plot::FLIGHT_SIZE;
 use uavdiag::variables::Var;

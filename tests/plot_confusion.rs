@@ -1,8 +1,8 @@
 //! plot_confusion: a heat map whose cell colours follow the row shares.
 
-mod plot_support;
+mod common;
 
-use plot_support::{out_dir, Png};
+use common::plot::{out_dir, Png};
 use uavdiag::classes;
 use uavdiag::plot::palette::blues;
 use uavdiag::plot::{confusion_size, plot_confusion};

@@ -1,8 +1,8 @@
 //! plot_training_curves: loss and accuracy, train and validation.
 
-mod plot_support;
+mod common;
 
-use plot_support::{out_dir, Png};
+use common::plot::{out_dir, Png};
 use uavdiag::plot::palette::{TRAIN, VALIDATION};
 use uavdiag::plot::{plot_training_curves, EpochStats, CURVES_SIZE};
 

@@ -1,9 +1,9 @@
 //! plot_flight: a PNG of the right size, with the fault shaded where it was
 //! injected, gaps shown and the ground truth under the faulted panel.
 
-mod plot_support;
+mod common;
 
-use plot_support::{flight, out_dir, over_white, with_bias, Png};
+use common::plot::{flight, out_dir, over_white, with_bias, Png};
 use uavdiag::plot::palette::{FAULT_SHADE, GAP_MARK, GAP_SHADE, TRUTH};
 use uavdiag::plot::{plot_flight, ShadedSpan, FLIGHT_SIZE};
 use uavdiag::series::FlightSeries;

@@ -1,9 +1,9 @@
 //! Flight CSV: exact round trip, foreign files without metadata, and errors
 //! that name the line and the column.
 
-mod plot_support;
+mod common;
 
-use plot_support::{flight, out_dir};
+use common::plot::{flight, out_dir};
 use proptest::prelude::*;
 use uavdiag::logs::series_csv::{from_reader, header, read_csv, to_writer, write_csv, CsvError};
 use uavdiag::series::FlightSeries;

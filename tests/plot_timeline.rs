@@ -1,8 +1,8 @@
 //! plot_timeline: key variables, the diagnosed class band, the confidence.
 
-mod plot_support;
+mod common;
 
-use plot_support::{flight, out_dir, over_white, with_bias, Png};
+use common::plot::{flight, out_dir, over_white, with_bias, Png};
 use uavdiag::classes::FaultClass;
 use uavdiag::plot::palette::{class_color, FAULT_SHADE};
 use uavdiag::plot::{plot_timeline, ShadedSpan, TimelineEntry, TIMELINE_SIZE};

@@ -3,12 +3,12 @@
 //! the way the daemon does gets the same 16-variable series as the direct
 //! import of the .bin, to the resolution of the MAVLink fields.
 
-mod vehicle_common;
+mod common;
 
 use std::f64::consts::{PI, TAU};
 
+use common::vehicle::*;
 use mavlink::dialects::ardupilotmega::MavMessage;
-use vehicle_common::*;
 
 use uavdiag::logs::import::{import_file, series_from_messages, ImportConfig};
 use uavdiag::variables::{Var, N_VARS};

@@ -3,14 +3,14 @@
 //! arrives, byte for byte and in order, the damaged ones are counted;
 //! `--from/--until` cut it; a fault shows in the decoded fields.
 
-mod vehicle_common;
+mod common;
 
 use std::collections::BTreeMap;
 
+use common::vehicle::*;
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::Message;
 use tokio::io::AsyncReadExt;
-use vehicle_common::*;
 
 use uavdiag::logs::tlog::{TlogItem, TlogReader, TlogRecord, TlogStats};
 use uavdiag::variables::Var;

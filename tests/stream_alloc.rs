@@ -3,13 +3,13 @@
 //! warm-up after a reset, steady-state results, refused samples). The model
 //! is the paper's network with valid padding.
 
-#[path = "stream_common/counting_alloc.rs"]
+mod common;
+#[path = "common/counting_alloc.rs"]
 mod counting_alloc;
-mod stream_common;
 
 use counting_alloc::{counted, Counting};
 
-use stream_common::{flight, random_model};
+use common::model::{flight, random_model};
 use uavdiag::model::stream_kernel::Isa;
 use uavdiag::model::{ModelConfig, StreamingStdgcn, TemporalPadding};
 use uavdiag::variables::Var;

@@ -6,10 +6,10 @@
 //! and after a refused sample. Same padding, and a model that sees yaw's
 //! level relative to the window, are refused.
 
-mod stream_common;
+mod common;
 
 use candle_core::{DType, Device, Tensor};
-use stream_common::{flight, random_model};
+use common::model::{flight, random_model};
 use uavdiag::model::stream_kernel::Isa;
 use uavdiag::model::{Diagnoser, ModelConfig, StreamError, StreamingStdgcn, TemporalPadding};
 use uavdiag::variables::{Sample, Var, N_VARS};

@@ -1,10 +1,10 @@
 //! `uavdiag inspect` on a real log, as a user runs it.
 
-mod import_common;
+mod common;
 
 use std::process::Command;
 
-use import_common::real;
+use common::data::real;
 
 fn inspect(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_uavdiag"))

@@ -3,12 +3,12 @@
 //! `--record`; record by record the faulted fields differ by the fault, in
 //! the message's own units, and nothing else does.
 
-mod vehicle_common;
+mod common;
 
 use std::path::Path;
 
+use common::vehicle::*;
 use mavlink::dialects::ardupilotmega::MavMessage;
-use vehicle_common::*;
 
 use uavdiag::faults::FaultSpec;
 use uavdiag::logs::tlog::{TlogItem, TlogReader, TlogRecord};

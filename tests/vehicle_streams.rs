@@ -3,16 +3,16 @@
 //! by a listener on the vehicle's own clock, and a reboot that restarts the
 //! clock, the sequence numbers and the stream settings.
 
-mod vehicle_common;
+mod common;
 
 use std::collections::BTreeMap;
 
+use common::vehicle::*;
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavType, ATTITUDE_DATA,
     COMMAND_LONG_DATA, HIGHRES_IMU_DATA, RAW_IMU_DATA, SCALED_IMU_DATA, SERVO_OUTPUT_RAW_DATA,
 };
 use mavlink::{MavHeader, Message, MessageData};
-use vehicle_common::*;
 
 use uavdiag::vehicle::link::VehicleLink;
 use uavdiag::vehicle::sim_vehicle::{self, SimVehicleConfig, VehicleObserver};

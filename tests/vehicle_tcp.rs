@@ -4,15 +4,15 @@
 //! come at the asked rate, and a client that leaves and comes back is
 //! served again.
 
-mod vehicle_common;
+mod common;
 
 use std::time::Duration;
 
+use common::vehicle::*;
 use mavlink::dialects::ardupilotmega::{ATTITUDE_DATA, RAW_IMU_DATA, SERVO_OUTPUT_RAW_DATA};
 use mavlink::{Message, MessageData};
-use vehicle_common::*;
 
-use uavdiag::config::{LinkConfig, TelemetryConfig};
+use uavdiag::daemon::config::{LinkConfig, TelemetryConfig};
 use uavdiag::daemon::requests::{Outcome, StreamRequester};
 use uavdiag::link::{Link, LinkEvent, Origin};
 use uavdiag::vehicle::link::VehicleLink;

@@ -16,7 +16,7 @@ use candle_nn::{VarBuilder, VarMap};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageReadError;
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
-use uavdiag::daemon::status_client;
+use uavdiag::daemon::status_client as client;
 use uavdiag::diagnosis::status::StatusReport;
 use uavdiag::model::{a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn, TemporalPadding};
 use uavdiag::variables::N_VARS;

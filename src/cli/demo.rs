@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use crate::config::Config;
 use crate::daemon;
+use crate::daemon::config::Config;
 use crate::faults::FaultSpec;
 use crate::model::{Diagnoser, ModelMeta};
 use crate::vehicle::demo::{run_demo, DemoPlan, DemoReport};
@@ -170,7 +170,7 @@ pub async fn run_prepared(
 pub fn run_cli(args: DemoArgs) -> anyhow::Result<()> {
     let prepared = prepare(&args)?;
     // Before any thread exists: candle reads it when its pool starts.
-    daemon::engine::set_inference_threads(prepared.daemon.model.threads);
+    crate::model::engine::set_inference_threads(prepared.daemon.model.threads);
     let m = &prepared.model;
     println!(
         "model {}: {} samples at {} Hz; trained on {}",

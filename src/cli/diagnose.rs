@@ -16,20 +16,17 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 
 use crate::classes::FaultClass;
 use crate::cli::inspect::ImportArgs;
-use crate::config::{Config, DecisionConfig, EngineChoice};
+use crate::daemon::config::{Config, DecisionConfig, EngineChoice};
 use crate::diagnosis::decide::{State, StateChange};
-use crate::diagnosis::{heartbeat_armed, Diagnostician};
+use crate::diagnosis::Diagnostician;
 use crate::faults::{self, FaultSpec};
-use crate::logs::import::{import_file, ImportConfig, ImportReport, LogFormat, Segment};
-use crate::logs::tlog::{TlogItem, TlogReader};
+use crate::logs::import::{import_file, ImportConfig, ImportReport, Segment};
 use crate::model::{Engine, EngineInput};
 use crate::plot::{plot_timeline, ShadedSpan, TimelineEntry};
 use crate::series::FlightSeries;
-use crate::telemetry::pipeline::Pipeline;
 use crate::telemetry::resample::Tick;
 use crate::telemetry::window::WINDOW_LEN;
 
@@ -181,59 +178,17 @@ pub fn tick_times(series: &FlightSeries, segments: &[Segment]) -> Vec<f64> {
     t
 }
 
-/// The arming state at each tick of a .tlog, replaying its messages through
-/// the same pipeline as the import (so the ticks line up); None when the
-/// log has no autopilot HEARTBEAT or the ticks do not line up.
-pub fn tlog_arming(
-    path: &Path,
-    cfg: &ImportConfig,
-    ticks: usize,
-) -> anyhow::Result<Option<Vec<Option<bool>>>> {
-    let mut reader = TlogReader::open(path).with_context(|| path.display().to_string())?;
-    let mut pipeline = Pipeline::new(cfg.extract.clone(), cfg.resample)?;
-    let from_autopilot = |h: &mavlink::MavHeader| {
-        cfg.extract
-            .system_id
-            .is_none_or(|s| u32::from(s) == h.system_id)
-            && cfg.extract.component_id.is_none_or(|c| c == h.component_id)
-    };
-    let mut armed = None;
-    let mut seen = false;
-    let mut out = Vec::with_capacity(ticks);
-    for item in reader.by_ref() {
-        let TlogItem::Record(r) = item.with_context(|| path.display().to_string())? else {
-            continue;
-        };
-        if let MavMessage::HEARTBEAT(hb) = &r.message {
-            if from_autopilot(&r.header) && hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID {
-                armed = Some(heartbeat_armed(hb));
-                seen = true;
-            }
-        }
-        pipeline.push(&r.header, &r.message);
-        while pipeline.poll().is_some() {
-            out.push(armed);
-        }
-    }
-    if !seen {
-        return Ok(None);
-    }
-    if out.len() != ticks {
-        tracing::warn!(
-            "arming: {} ticks from the HEARTBEAT pass, {ticks} from the import; arming ignored",
-            out.len()
-        );
-        return Ok(None);
-    }
-    Ok(Some(out))
-}
-
-/// The import settings: the config file's telemetry, then the command line.
+/// The import settings: the daemon's (the config file's telemetry and
+/// autopilot component, mapped as live), then the command line.
 fn import_config(cfg: &Config, a: &ImportArgs) -> ImportConfig {
-    let mut c = ImportConfig::default();
-    c.extract.gyro_source = cfg.telemetry.gyro_source;
-    c.resample.rate_hz = cfg.telemetry.rate_hz;
-    c.resample.max_gap_s = cfg.telemetry.max_gap_s;
+    let (extract, resample) = cfg
+        .telemetry
+        .pipeline_settings(cfg.link.autopilot_component);
+    let mut c = ImportConfig {
+        extract,
+        resample,
+        ..ImportConfig::default()
+    };
     let given = a.config();
     if a.gyro.is_some() {
         c.extract.gyro_source = given.extract.gyro_source;
@@ -384,10 +339,10 @@ pub fn run_cli(args: DiagnoseArgs) -> anyhow::Result<()> {
         })?;
     let (mut series, report) = import_file(&args.file, &icfg)?;
     let times = tick_times(&series, &report.segments);
-    let arming = if args.ignore_arming || report.format != LogFormat::Tlog {
+    let arming = if args.ignore_arming {
         None
     } else {
-        tlog_arming(&args.file, &icfg, series.len())?
+        report.armed.clone()
     };
     let mut spans = Vec::new();
     for spec in &args.faults {

@@ -2,9 +2,13 @@
 //! `main.rs` uses this module; nothing in the library below depends on it.
 pub mod demo;
 pub mod diagnose;
+pub mod graph;
 pub mod inspect;
 pub mod logging;
 pub mod plot;
+pub mod replay;
+pub mod run;
 pub mod sim;
 pub mod sim_live;
+pub mod status;
 pub mod train;

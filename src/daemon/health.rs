@@ -146,7 +146,7 @@ impl Responder {
                     }
                 });
                 out.push(report::state_statustext(&self.prefix, &status.state));
-                out.extend(report::named_values(status));
+                out.extend(crate::diagnosis::status::named_values(status));
                 out.extend(status_values(status, time_boot_ms));
                 out
             }

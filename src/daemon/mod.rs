@@ -19,6 +19,7 @@
 //! slow step never stalls the link. The same [`Diagnostician`] runs offline
 //! in `uavdiag diagnose`.
 
+pub mod config;
 pub mod health;
 pub mod host;
 pub mod latency;
@@ -29,12 +30,9 @@ pub mod stale;
 pub mod status_client;
 pub mod worker;
 
-use std::future::Future;
-
 use anyhow::Context;
 use tracing::info;
 
-use crate::config::{Config, RunArgs};
 use crate::link::Link;
 use crate::model::Engine;
 
@@ -42,12 +40,12 @@ pub use service::telemetry_pipeline;
 
 /// Run the daemon until `shutdown` resolves (SIGTERM/SIGINT in `uavdiag run`).
 pub async fn run(
-    cfg: crate::config::Config,
+    cfg: crate::daemon::config::Config,
     shutdown: impl std::future::Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
     cfg.validate()?;
     let threads = crate::model::engine::set_inference_threads(cfg.model.threads);
-    let engine = Engine::for_config(&cfg)?;
+    let engine = Engine::for_config(&cfg.model, cfg.telemetry.rate_hz)?;
     info!(
         "model {} ({}, {} samples at {} Hz), {threads} inference thread(s)",
         cfg.model.path.display(),
@@ -63,34 +61,4 @@ pub async fn run(
     );
     let daemon = service::Daemon::new(cfg, link.sender(), worker)?;
     daemon.serve(link, shutdown).await
-}
-
-/// `uavdiag run`: the configuration, a runtime, and [`run`] until SIGTERM or
-/// SIGINT.
-pub fn run_cli(args: RunArgs) -> anyhow::Result<()> {
-    let cfg: Config = args.resolve()?;
-    // Before any thread exists: candle reads it when its pool starts.
-    crate::model::engine::set_inference_threads(cfg.model.threads);
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("starting the async runtime")?;
-    rt.block_on(async move {
-        let shutdown = shutdown_signal()?;
-        run(cfg, shutdown).await
-    })
-}
-
-/// Resolves on the first SIGTERM or SIGINT.
-fn shutdown_signal() -> anyhow::Result<impl Future<Output = ()> + Send> {
-    use tokio::signal::unix::{signal, SignalKind};
-    let mut term = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
-    let mut int = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
-    Ok(async move {
-        tokio::select! {
-            _ = term.recv() => info!("SIGTERM: stopping"),
-            _ = int.recv() => info!("SIGINT: stopping"),
-        }
-    })
 }

@@ -14,7 +14,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 use mavlink::{MavHeader, MessageData};
 
-use crate::config::TelemetryConfig;
+use crate::telemetry::config::TelemetryConfig;
 
 /// Seconds to wait for a COMMAND_ACK before retrying.
 pub const RETRY_AFTER_S: f64 = 1.0;
@@ -341,7 +341,7 @@ mod tests {
     #[test]
     fn attitude_as_gyro_source_still_requests_the_imu_for_accelerations() {
         let t = TelemetryConfig {
-            gyro_source: crate::config::ImuSource::Attitude,
+            gyro_source: crate::telemetry::extract::ImuSource::Attitude,
             rate_hz: 50.0,
             ..TelemetryConfig::default()
         };

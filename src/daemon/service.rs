@@ -12,7 +12,7 @@ use tokio::time::{Instant, Interval, MissedTickBehavior};
 use tracing::{debug, info, warn};
 
 use super::worker::{Finished, InferenceWorker};
-use crate::config::Config;
+use crate::daemon::config::Config;
 use crate::daemon::health::{CommandView, Responder};
 use crate::daemon::host::HostMonitor;
 use crate::daemon::latency::LatencyStats;
@@ -20,14 +20,14 @@ use crate::daemon::rates::RateMeter;
 use crate::daemon::requests::StreamRequester;
 use crate::daemon::stale::Watchdog;
 use crate::diagnosis::decide::StateChange;
-use crate::diagnosis::diagnostician::{heartbeat_armed, Diagnostician};
+use crate::diagnosis::diagnostician::Diagnostician;
 use crate::diagnosis::pacing::NamedValuePacer;
 use crate::diagnosis::report;
 use crate::diagnosis::status::DaemonStatus;
 use crate::link::{Link, LinkEvent, LinkSender, LinkStats, Origin};
-use crate::telemetry::extract::ExtractConfig;
+use crate::telemetry::arming::heartbeat_armed;
 use crate::telemetry::pipeline::Pipeline;
-use crate::telemetry::resample::{ResampleConfig, Tick};
+use crate::telemetry::resample::Tick;
 use crate::telemetry::window::WINDOW_LEN;
 
 /// The watchdog's pseudo-stream for ticks: telemetry that arrives but makes
@@ -46,18 +46,9 @@ const LOG_EVERY_ERRORS: u64 = 1000;
 /// `cfg`, so that anything replaying its input (the latency bench) makes the
 /// same ticks.
 pub fn telemetry_pipeline(cfg: &Config) -> anyhow::Result<Pipeline> {
-    let t = &cfg.telemetry;
-    let extract = ExtractConfig {
-        gyro_source: t.gyro_source,
-        // The link already keeps only the autopilot's system.
-        system_id: None,
-        component_id: Some(cfg.link.autopilot_component),
-    };
-    let resample = ResampleConfig {
-        rate_hz: t.rate_hz,
-        max_gap_s: t.max_gap_s,
-        ..ResampleConfig::default()
-    };
+    let (extract, resample) = cfg
+        .telemetry
+        .pipeline_settings(cfg.link.autopilot_component);
     Pipeline::new(extract, resample)
         .map_err(|e| anyhow::anyhow!("telemetry.rate_hz / telemetry.max_gap_s: {e}"))
 }
@@ -139,7 +130,7 @@ impl Daemon {
     /// Sends the `diag_*` values, for a diagnosis just made or on the timer.
     fn report_named(&mut self, for_diagnosis: bool) {
         self.refresh_status();
-        for m in report::named_values(&self.status) {
+        for m in crate::diagnosis::status::named_values(&self.status) {
             self.send(m);
         }
         let now = self.now_s();

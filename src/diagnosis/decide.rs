@@ -10,8 +10,8 @@
 //! network) votes for nothing and breaks every streak. Because the two
 //! thresholds sum to more than 1 (checked by the config), no tick votes both.
 
+use super::config::DecisionConfig;
 use crate::classes::FaultClass;
-use crate::config::DecisionConfig;
 use crate::model::Inference;
 use crate::variables::Var;
 

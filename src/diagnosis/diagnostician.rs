@@ -16,9 +16,7 @@
 //! a new kind of state, a new fault class or variable, or a new stale reason;
 //! the window filling or a confidence moving is not.
 
-use mavlink::dialects::ardupilotmega::{MavModeFlag, HEARTBEAT_DATA};
-
-use crate::config::DecisionConfig;
+use super::config::DecisionConfig;
 use crate::diagnosis::decide::{Decider, State, StateChange};
 use crate::model::Inference;
 use crate::telemetry::resample::Tick;
@@ -56,12 +54,6 @@ pub struct DiagnosticianStats {
     /// Inference results for a window cleared meanwhile, or that came while
     /// idle or stale: not used.
     pub discarded_results: u64,
-}
-
-/// Whether an autopilot HEARTBEAT says the vehicle is armed.
-pub fn heartbeat_armed(hb: &HEARTBEAT_DATA) -> bool {
-    hb.base_mode
-        .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
 }
 
 /// The diagnosis of one vehicle, tick by tick.
@@ -427,17 +419,5 @@ mod tests {
         d.set_stale(None);
         d.tick(&tick(6.1, true));
         assert_eq!(d.as_of_s(), 6.1, "a new window: the newest tick");
-    }
-
-    #[test]
-    fn heartbeat_armed_reads_the_safety_flag() {
-        let mut hb = HEARTBEAT_DATA {
-            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-            ..HEARTBEAT_DATA::default()
-        };
-        assert!(!heartbeat_armed(&hb));
-        hb.base_mode = MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
-            | MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-        assert!(heartbeat_armed(&hb));
     }
 }

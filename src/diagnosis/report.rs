@@ -10,7 +10,8 @@
 //!   `uavdiag: healthy again` (NOTICE), `uavdiag: telemetry stale (no RAW_IMU)`
 //!   (WARNING); one line, at most 50 bytes.
 //! - NAMED_VALUE_INT/FLOAT `diag_state`, `diag_cls`, `diag_var`, `diag_conf`,
-//!   `diag_fill` at the configured rate (see [`super::pacing`]), stamped
+//!   `diag_fill` (built from the daemon's status by
+//!   [`super::status::named_values`]) at the configured rate (see [`super::pacing`]), stamped
 //!   (`time_boot_ms`) with the autopilot's clock at the tick the diagnosis
 //!   is about, so a log lines them up with the telemetry they judge.
 
@@ -20,7 +21,6 @@ use mavlink::dialects::ardupilotmega::{
 };
 
 use super::decide::{State, StateChange};
-use super::status::DaemonStatus;
 use crate::classes::FaultClass;
 
 /// Longest STATUSTEXT (the field is 50 bytes, no terminator needed when full).
@@ -158,44 +158,6 @@ pub fn named_float(name: &str, value: f32, time_boot_ms: u32) -> MavMessage {
         value,
         name: truncate(name, NAME_LEN).into(),
     })
-}
-
-/// The periodic diagnosis values:
-/// - `diag_state` INT: 0 warmup, 1 healthy, 2 fault, 3 stale, 4 idle (disarmed)
-/// - `diag_cls` INT: class index (0 healthy .. 5 scale), -1 while warming up, stale or idle
-/// - `diag_var` INT: index of the blamed variable in a fault, else -1
-/// - `diag_conf` FLOAT: probability of the reported class (0 when none)
-/// - `diag_fill` FLOAT: window fill, 0..1
-///
-/// All stamped with [`DaemonStatus::state_time_boot_ms`].
-pub fn named_values(status: &DaemonStatus) -> Vec<MavMessage> {
-    let time_boot_ms = status.state_time_boot_ms;
-    let (cls, var, conf) = match &status.state {
-        State::Fault {
-            class,
-            var,
-            confidence,
-        } => (class.index() as i32, var.index() as i32, *confidence),
-        State::Healthy => {
-            let p = status
-                .last_inference
-                .map_or(0.0, |i| i.class_probs[FaultClass::Healthy.index()]);
-            (FaultClass::Healthy.index() as i32, -1, p)
-        }
-        State::Warmup { .. } | State::Stale { .. } | State::Idle => (-1, -1, 0.0),
-    };
-    let fill = if status.window_len == 0 {
-        0.0
-    } else {
-        status.window_fill as f32 / status.window_len as f32
-    };
-    vec![
-        named_int("diag_state", status.state.code(), time_boot_ms),
-        named_int("diag_cls", cls, time_boot_ms),
-        named_int("diag_var", var, time_boot_ms),
-        named_float("diag_conf", conf, time_boot_ms),
-        named_float("diag_fill", fill, time_boot_ms),
-    ]
 }
 
 #[cfg(test)]
@@ -348,40 +310,5 @@ mod tests {
         assert!(t.len() <= 50 && t.starts_with("uavdiag: é"), "{t}");
         let (_, t) = text(&statustext("p", MavSeverity::MAV_SEVERITY_INFO, "a\nb"));
         assert_eq!(t, "p: a b");
-    }
-
-    #[test]
-    fn named_values_carry_the_diagnosis() {
-        let mut st = DaemonStatus::new(100, 27);
-        st.state = drift();
-        st.window_fill = 100;
-        st.state_time_boot_ms = 1234;
-        let msgs = named_values(&st);
-        let mut ints = std::collections::BTreeMap::new();
-        let mut floats = std::collections::BTreeMap::new();
-        for m in &msgs {
-            match m {
-                MavMessage::NAMED_VALUE_INT(d) => {
-                    assert_eq!(d.time_boot_ms, 1234);
-                    ints.insert(d.name.to_str().unwrap().to_string(), d.value);
-                }
-                MavMessage::NAMED_VALUE_FLOAT(d) => {
-                    assert_eq!(d.time_boot_ms, 1234);
-                    floats.insert(d.name.to_str().unwrap().to_string(), d.value);
-                }
-                _ => panic!("{m:?}"),
-            }
-        }
-        assert_eq!(ints["diag_state"], 2);
-        assert_eq!(ints["diag_cls"], FaultClass::Drift.index() as i32);
-        assert_eq!(ints["diag_var"], Var::RollRate.index() as i32);
-        assert_eq!(floats["diag_conf"], 0.968);
-        assert_eq!(floats["diag_fill"], 1.0);
-
-        st.state = State::Warmup { fill: 25, len: 100 };
-        st.window_fill = 25;
-        let msgs = named_values(&st);
-        assert!(matches!(&msgs[1], MavMessage::NAMED_VALUE_INT(d) if d.value == -1));
-        assert!(matches!(&msgs[4], MavMessage::NAMED_VALUE_FLOAT(d) if d.value == 0.25));
     }
 }

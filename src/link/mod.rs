@@ -27,7 +27,11 @@ use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 use tracing::{debug, info, warn};
 
-use crate::config::{check_url, LinkConfig, SystemId};
+pub mod config;
+pub mod endpoint;
+
+pub use config::{LinkConfig, SystemId};
+pub use endpoint::{check_url, Endpoint};
 
 /// The crate's async connection with our dialect.
 pub type Connection = mavlink::AsyncConnection<MavMessage>;

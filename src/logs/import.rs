@@ -12,7 +12,7 @@ use std::fmt;
 use std::io::{self, Read};
 use std::path::Path;
 
-use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 use mavlink::{MavHeader, Message};
 
 use super::dataflash::{DataflashReader, DfItem, DfSource, DfStats, HEAD};
@@ -20,6 +20,7 @@ use super::dataflash_extract::{DfConfig, DfExtractStats, DfExtractor, DfRateSour
 use super::dataflash_text::DataflashTextReader;
 use super::tlog::{self, TlogItem, TlogReader, TlogStats};
 use crate::series::FlightSeries;
+use crate::telemetry::arming::heartbeat_armed;
 use crate::telemetry::extract::{ExtractConfig, ExtractStats, ImuSource};
 use crate::telemetry::pipeline::Pipeline;
 use crate::telemetry::resample::{
@@ -112,6 +113,12 @@ pub struct ImportReport {
     /// readings are in `extract`/`dataflash_extract`).
     pub non_finite: BTreeMap<String, u64>,
     pub missing: Vec<Missing>,
+    /// The vehicle's arming state at each tick, from its autopilot's
+    /// HEARTBEATs (None before the first); None for a log without them (a
+    /// DataFlash log, or no HEARTBEAT from the autopilot). Read in the same
+    /// pass as the ticks, so it lines up with them.
+    #[serde(skip)]
+    pub armed: Option<Vec<Option<bool>>>,
 }
 
 impl ImportReport {
@@ -134,6 +141,7 @@ impl ImportReport {
             segments: Vec::new(),
             non_finite: BTreeMap::new(),
             missing: Vec::new(),
+            armed: None,
         }
     }
 
@@ -341,6 +349,11 @@ struct MavlinkImport {
     report: ImportReport,
     /// Messages by (type, system, component), to explain what is missing.
     by_sender: BTreeMap<(&'static str, u32, u8), u64>,
+    /// The arming state now (from the autopilot's last HEARTBEAT), and at
+    /// each tick so far; `heartbeat_seen` once the autopilot sent one.
+    armed: Option<bool>,
+    armed_at_tick: Vec<Option<bool>>,
+    heartbeat_seen: bool,
 }
 
 impl MavlinkImport {
@@ -353,6 +366,9 @@ impl MavlinkImport {
             series: SeriesBuilder::new(source.clone(), &cfg.resample),
             report: ImportReport::new(source, format, cfg),
             by_sender: BTreeMap::new(),
+            armed: None,
+            armed_at_tick: Vec::new(),
+            heartbeat_seen: false,
         }
     }
 
@@ -362,9 +378,21 @@ impl MavlinkImport {
             .by_sender
             .entry((name, header.system_id, header.component_id))
             .or_default() += 1;
+        if let MavMessage::HEARTBEAT(hb) = msg {
+            let want = &self.report.config.extract;
+            let from_autopilot = want
+                .system_id
+                .is_none_or(|s| u32::from(s) == header.system_id)
+                && want.component_id.is_none_or(|c| c == header.component_id);
+            if from_autopilot && hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID {
+                self.armed = Some(heartbeat_armed(hb));
+                self.heartbeat_seen = true;
+            }
+        }
         self.pipeline.push(header, msg);
         while let Some(tick) = self.pipeline.poll() {
             self.series.take(tick);
+            self.armed_at_tick.push(self.armed);
         }
     }
 
@@ -386,6 +414,7 @@ impl MavlinkImport {
             &self.by_sender,
             &r.config.extract,
         );
+        r.armed = self.heartbeat_seen.then_some(self.armed_at_tick);
         self.series
             .finish(self.report, self.pipeline.resampler().stats())
     }

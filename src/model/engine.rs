@@ -14,7 +14,7 @@
 
 use std::path::Path;
 
-use crate::config::{Config, EngineChoice};
+use super::engine_config::{EngineChoice, EngineConfig};
 use crate::model::{Diagnoser, Inference, ModelError, StreamError, StreamingStdgcn};
 use crate::telemetry::window::WINDOW_LEN;
 use crate::variables::Sample;
@@ -214,11 +214,11 @@ impl Engine {
         }
     }
 
-    /// Loads `cfg.model.path` as `cfg.model.engine` says and refuses a model
-    /// made for another tick rate or window length.
-    pub fn for_config(cfg: &Config) -> Result<Engine, EngineError> {
-        let engine = Engine::load(&cfg.model.path, cfg.model.engine)?;
-        engine.check(&cfg.model.path, cfg.telemetry.rate_hz, WINDOW_LEN)?;
+    /// Loads `cfg.path` as `cfg.engine` says and refuses a model made for
+    /// another tick rate (`rate_hz`, the telemetry's) or window length.
+    pub fn for_config(cfg: &EngineConfig, rate_hz: f64) -> Result<Engine, EngineError> {
+        let engine = Engine::load(&cfg.path, cfg.engine)?;
+        engine.check(&cfg.path, rate_hz, WINDOW_LEN)?;
         Ok(engine)
     }
 

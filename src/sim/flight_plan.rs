@@ -9,53 +9,11 @@ use rand::{Rng, SeedableRng};
 
 use super::config::Profile;
 use super::controller::Command;
+use super::flight_mode::FlightMode;
 use super::mission::MissionRunner;
 use super::pilot::{stick_to_throttle, Pilot, PilotTask, ANGLE_MAX, YAW_RATE_MAX};
 use super::position_control::PosTarget;
-
-/// What pilot and autopilot see of the vehicle (position from GPS/EKF, taken
-/// as exact; heading from the EKF estimate).
-#[derive(Debug, Clone, Copy)]
-pub struct VehicleView {
-    /// Flight time (s since the start of the simulation).
-    pub t_s: f64,
-    pub pos: Vector3<f64>,
-    pub vel: Vector3<f64>,
-    pub yaw: f64,
-    pub landed: bool,
-}
-
-impl VehicleView {
-    pub fn altitude(&self) -> f64 {
-        -self.pos.z
-    }
-}
-
-/// ArduCopter flight modes used here, with their HEARTBEAT custom_mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum FlightMode {
-    Stabilize,
-    Auto,
-    Loiter,
-    Land,
-}
-
-impl FlightMode {
-    pub fn custom_mode(self) -> u32 {
-        match self {
-            FlightMode::Stabilize => 0,
-            FlightMode::Auto => 3,
-            FlightMode::Loiter => 5,
-            FlightMode::Land => 9,
-        }
-    }
-
-    /// Whether the position controller flies (HEARTBEAT's GUIDED_ENABLED).
-    pub fn position_controlled(self) -> bool {
-        !matches!(self, FlightMode::Stabilize)
-    }
-}
+use super::vehicle_view::VehicleView;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {

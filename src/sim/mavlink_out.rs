@@ -14,7 +14,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::airframe::GRAVITY;
-use super::flight_plan::FlightMode;
+use super::flight_mode::FlightMode;
 use super::sensors::ImuSample;
 use super::SimError;
 

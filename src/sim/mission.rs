@@ -8,9 +8,9 @@ use rand::rngs::StdRng;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::flight_plan::VehicleView;
 use super::position_control::PosTarget;
 use super::shaping::wrap_pi;
+use super::vehicle_view::VehicleView;
 
 /// WPNAV_ACCEL-like limits of the trajectories.
 const ACCEL_XY: f64 = 2.0;

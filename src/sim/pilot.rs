@@ -9,8 +9,8 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 
 use super::airframe::GRAVITY;
-use super::flight_plan::VehicleView;
 use super::shaping::wrap_pi;
+use super::vehicle_view::VehicleView;
 
 /// ANGLE_MAX (full stick lean).
 pub const ANGLE_MAX: f64 = 30.0 * std::f64::consts::PI / 180.0;

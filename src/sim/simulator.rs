@@ -13,12 +13,14 @@ use super::config::{AirframeSpec, SimConfig};
 use super::controller::{Controller, Feedback, PWM_DISARMED};
 use super::dynamics::RigidBody;
 use super::estimator::AttitudeEstimator;
-use super::flight_plan::{FlightMode, FlightPlan, VehicleView};
+use super::flight_mode::FlightMode;
+use super::flight_plan::FlightPlan;
 use super::mavlink_out::{message, Scheduler, Stream, Telemetry};
 use super::mission::WaypointEvent;
 use super::motors::Motors;
 use super::sensors::Imu;
 use super::truth::TruthSample;
+use super::vehicle_view::VehicleView;
 use super::wind::Wind;
 use super::SimError;
 

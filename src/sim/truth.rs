@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::flight_plan::FlightMode;
+use super::flight_mode::FlightMode;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TruthSample {

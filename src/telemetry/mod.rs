@@ -7,6 +7,8 @@
 //!   vehicle clock, gaps marked, yaw unwrapped, angular accelerations derived.
 //! - [`window`]: the last 100 samples, as the model sees them.
 //! - [`pipeline`]: extract + resample, driven message by message (the daemon).
+pub mod arming;
+pub mod config;
 pub mod extract;
 pub mod observation;
 pub mod pipeline;

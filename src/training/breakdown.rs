@@ -4,7 +4,6 @@
 use serde::Serialize;
 
 use crate::classes::{FaultClass, N_CLASSES};
-use crate::training::metrics::ratio;
 use crate::variables::{Var, N_VARS};
 
 /// Lower edges (ticks of the window the fault covers) of the coverage bins;
@@ -173,6 +172,15 @@ impl FaultBreakdown {
             "by_variable": by_variable,
             "by_coverage_ticks": by_coverage,
         })
+    }
+}
+
+/// `a / b`, 0 for an empty denominator (a class with no windows).
+pub(crate) fn ratio(a: u64, b: u64) -> f64 {
+    if b == 0 {
+        0.0
+    } else {
+        a as f64 / b as f64
     }
 }
 

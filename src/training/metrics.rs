@@ -5,7 +5,7 @@
 use serde::Serialize;
 
 use crate::classes::{FaultClass, N_CLASSES};
-use crate::training::breakdown::FaultBreakdown;
+use crate::training::breakdown::{ratio, FaultBreakdown};
 use crate::variables::Var;
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -151,14 +151,6 @@ impl Confusion {
             self.healthy_alarms, self.healthy_max_fault_prob
         ));
         s
-    }
-}
-
-pub(crate) fn ratio(a: u64, b: u64) -> f64 {
-    if b == 0 {
-        0.0
-    } else {
-        a as f64 / b as f64
     }
 }
 

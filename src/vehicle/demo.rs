@@ -220,7 +220,7 @@ where
     // daemon still runs: how its inference kept up.
     let status = match plan.status_timeout {
         Some(timeout) => Some(
-            client::query(
+            status_client::query(
                 &format!("udpout:127.0.0.1:{port}"),
                 timeout,
                 (0, DAEMON_COMPONENT),

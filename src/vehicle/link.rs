@@ -27,7 +27,7 @@ use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 use tracing::{debug, info, warn};
 
-use crate::config::check_url;
+use crate::link::endpoint::check_url;
 
 type Connection = mavlink::AsyncConnection<MavMessage>;
 

@@ -2,6 +2,9 @@
 //! (the mavlink crate), a UDP peer that collects what it hears, bounded waits.
 #![allow(dead_code)] // each test binary uses a different subset
 
+pub use super::data::real;
+pub use super::mavlink::{decode_all, encode};
+
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -14,21 +17,6 @@ use uavdiag::sim::{Profile, SimConfig};
 
 /// Longest any wait in these tests may take.
 pub const WAIT: Duration = Duration::from_secs(30);
-
-/// A real log: in $UAVDIAG_REAL_DATA, else `../shared/data/real` beside the
-/// repository, else /work/shared/data/real (as tests/import_common does).
-pub fn real(name: &str) -> PathBuf {
-    let mut dirs = Vec::new();
-    if let Some(d) = std::env::var_os("UAVDIAG_REAL_DATA") {
-        dirs.push(PathBuf::from(d));
-    }
-    dirs.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real"));
-    dirs.push(PathBuf::from("/work/shared/data/real"));
-    dirs.iter()
-        .map(|d| d.join(name))
-        .find(|p| p.is_file())
-        .unwrap_or_else(|| panic!("{name} not found in any of {dirs:?}; set UAVDIAG_REAL_DATA"))
-}
 
 pub const DRONEKIT: &str = "dronekit_flight_replay_2015-07-05_quad.tlog";
 
@@ -57,22 +45,6 @@ pub fn gcs_heartbeat() -> MavMessage {
         mavlink_version: 3,
         ..Default::default()
     })
-}
-
-pub fn encode(h: MavHeader, m: &MavMessage) -> Vec<u8> {
-    let mut buf = Vec::new();
-    mavlink::write_v2_msg(&mut buf, h, m).expect("encode");
-    buf
-}
-
-/// Every frame in `bytes`, MAVLink 1 or 2.
-pub fn decode_all(bytes: &[u8]) -> Vec<(MavHeader, MavMessage)> {
-    let mut r = MavlinkReader::new(bytes);
-    let mut out = Vec::new();
-    while let Ok(x) = r.read_any_message::<MavMessage>() {
-        out.push(x);
-    }
-    out
 }
 
 /// One datagram as heard: when (test clock) and its bytes.

@@ -3,6 +3,9 @@
 //! of the daemon's own parts (link + health).
 #![allow(dead_code)] // each test binary uses a different subset
 
+pub use super::mavlink::{decode_all, encode};
+pub use super::net::{free_tcp_port, free_udp_port};
+
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
@@ -11,7 +14,7 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion, Message};
 use tokio::net::UdpSocket;
 
-use uavdiag::config::{LinkConfig, SystemId};
+use uavdiag::daemon::config::{LinkConfig, SystemId};
 use uavdiag::daemon::health::Responder;
 use uavdiag::daemon::host::HostMonitor;
 use uavdiag::diagnosis::status::DaemonStatus;
@@ -57,22 +60,6 @@ pub fn attitude(time_boot_ms: u32) -> MavMessage {
     })
 }
 
-pub fn encode(h: MavHeader, m: &MavMessage) -> Vec<u8> {
-    let mut buf = Vec::new();
-    mavlink::write_v2_msg(&mut buf, h, m).expect("encode");
-    buf
-}
-
-/// Every frame in `bytes` (one datagram or a stream chunk).
-pub fn decode_all(bytes: &[u8]) -> Vec<(MavHeader, MavMessage)> {
-    let mut r = MavlinkReader::new(bytes);
-    let mut out = Vec::new();
-    while let Ok(x) = r.read_message::<MavMessage>(MavlinkVersion::V2) {
-        out.push(x);
-    }
-    out
-}
-
 /// A frame with a valid CRC whose payload does not decode: a HEARTBEAT with
 /// an out-of-range MAV_TYPE (200).
 pub fn undecodable_frame(h: MavHeader) -> Vec<u8> {
@@ -90,23 +77,6 @@ pub fn bad_crc_frame(h: MavHeader, m: &MavMessage) -> Vec<u8> {
     let mut f = encode(h, m);
     f[12] ^= 0x55;
     f
-}
-
-/// A free UDP port on 127.0.0.1 (bound and released; loopback only).
-pub fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-pub fn free_tcp_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 pub fn link_config(url: String, system_id: SystemId) -> LinkConfig {

@@ -5,6 +5,10 @@
 //! sends back.
 #![allow(dead_code)] // each test binary uses a different subset
 
+pub use super::mavlink::{decode_all, encode};
+pub use super::net::{free_tcp_port, free_udp_port};
+pub use super::tempdir::TempDir;
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex};
@@ -21,7 +25,7 @@ use tokio::task::JoinHandle;
 use tokio::time::Instant;
 
 use uavdiag::classes::FaultClass;
-use uavdiag::config::{Config, SystemId};
+use uavdiag::daemon::config::{Config, SystemId};
 use uavdiag::daemon::status_client;
 use uavdiag::diagnosis::status::StatusReport;
 use uavdiag::faults::{FaultSpec, FaultState};
@@ -35,32 +39,6 @@ pub const TRAINED_MODEL: &str = "models/stdgcn.safetensors";
 
 /// The autopilot's ids in these tests.
 pub const AP: (u8, u8) = (1, 1);
-
-/// A directory removed at drop.
-pub struct TempDir(pub PathBuf);
-
-impl TempDir {
-    pub fn new(tag: &str) -> TempDir {
-        static N: AtomicU64 = AtomicU64::new(0);
-        let p = std::env::temp_dir().join(format!(
-            "uavdiag-e2e-{tag}-{}-{}",
-            std::process::id(),
-            N.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-
-    pub fn file(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// Plausible normalisation for random models (the values only need to keep
 /// the activations finite).
@@ -154,23 +132,6 @@ pub fn config(url: String, model: &Path) -> Config {
     c
 }
 
-/// A free UDP port on 127.0.0.1 (bound and released).
-pub fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-pub fn free_tcp_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// The daemon running in-process; stopped (and checked to stop cleanly) by
 /// [`Daemon::stop`].
 pub struct Daemon {
@@ -250,22 +211,6 @@ impl Heard {
 
 pub fn text_of<const N: usize>(c: &mavlink::types::CharArray<N>) -> String {
     String::from_utf8_lossy(c.split(|&b| b == 0).next().unwrap_or_default()).into_owned()
-}
-
-/// Every frame in one datagram (or stream chunk).
-pub fn decode_all(bytes: &[u8]) -> Vec<(MavHeader, MavMessage)> {
-    let mut r = MavlinkReader::new(bytes);
-    let mut out = Vec::new();
-    while let Ok(x) = r.read_message::<MavMessage>(MavlinkVersion::V2) {
-        out.push(x);
-    }
-    out
-}
-
-pub fn encode(h: MavHeader, m: &MavMessage) -> Vec<u8> {
-    let mut buf = Vec::new();
-    mavlink::write_v2_msg(&mut buf, h, m).expect("encode");
-    buf
 }
 
 /// A sensor fault on the telemetry's message fields, in the units of the
@@ -583,10 +528,10 @@ impl Vehicle {
     /// 255, component 190) and gathers the reply burst.
     pub async fn query_status(&self) -> StatusReport {
         let mark = self.heard_len();
-        let req = client::status_request((0, 191), 0);
+        let req = status_client::status_request((0, 191), 0);
         let gcs = MavHeader {
-            system_id: u32::from(client::GCS_IDS.0),
-            component_id: client::GCS_IDS.1,
+            system_id: u32::from(status_client::GCS_IDS.0),
+            component_id: status_client::GCS_IDS.1,
             sequence: 0,
         };
         self.send_as(gcs, &req).await;

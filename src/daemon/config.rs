@@ -5,13 +5,17 @@
 //! than a silently ignored setting. Validation errors name the key and the bad
 //! value: `decision.alarm_threshold: 1.7 is outside 0..1`.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
-use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-pub use crate::telemetry::extract::ImuSource;
+use crate::link::endpoint::check_url;
+
+// Each section's type lives with the part it configures.
+pub use crate::diagnosis::config::DecisionConfig;
+pub use crate::link::config::{LinkConfig, SystemId};
+pub use crate::model::engine_config::{EngineChoice, EngineConfig};
+pub use crate::telemetry::config::{ImuSource, TelemetryConfig};
 
 /// The whole configuration file.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -19,254 +23,9 @@ pub use crate::telemetry::extract::ImuSource;
 pub struct Config {
     pub link: LinkConfig,
     pub telemetry: TelemetryConfig,
-    pub model: ModelConfig,
+    pub model: EngineConfig,
     pub decision: DecisionConfig,
     pub report: ReportConfig,
-}
-
-/// `[link]`: how uavdiag reaches the autopilot and who it is on the link.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct LinkConfig {
-    /// Connection string: `udpin:ADDR:PORT`, `udpout:ADDR:PORT`,
-    /// `tcpin:ADDR:PORT`, `tcpout:ADDR:PORT` or `serial:PATH:BAUD`.
-    pub url: String,
-    /// Our MAVLink system id: the autopilot's (learnt from its HEARTBEAT) or fixed.
-    pub system_id: SystemId,
-    /// Our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER).
-    pub component_id: u8,
-    /// The autopilot's component id (1 = MAV_COMP_ID_AUTOPILOT1).
-    pub autopilot_component: u8,
-    /// First delay before reconnecting a lost link, seconds.
-    pub reconnect_min_s: f64,
-    /// Longest delay between reconnection attempts, seconds (doubling from the minimum).
-    pub reconnect_max_s: f64,
-}
-
-impl Default for LinkConfig {
-    fn default() -> Self {
-        LinkConfig {
-            // ArduPilot SITL with MAVProxy (or mavlink-router) forwards to UDP 14550.
-            url: "udpin:0.0.0.0:14550".to_string(),
-            system_id: SystemId::Auto,
-            component_id: 191,
-            autopilot_component: 1,
-            reconnect_min_s: 0.5,
-            reconnect_max_s: 10.0,
-        }
-    }
-}
-
-/// Our system id: learnt from the autopilot, or fixed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SystemId {
-    /// The system id of the first autopilot HEARTBEAT seen on the link.
-    Auto,
-    /// A fixed system id, 1..=255; the autopilot is expected on the same system.
-    Fixed(u8),
-}
-
-impl SystemId {
-    fn parse_number(n: i64) -> Result<SystemId, String> {
-        match u8::try_from(n) {
-            Ok(id) if id >= 1 => Ok(SystemId::Fixed(id)),
-            _ => Err(format!("{n} is not \"auto\" or a system id in 1..255")),
-        }
-    }
-}
-
-impl FromStr for SystemId {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let t = s.trim();
-        if t.eq_ignore_ascii_case("auto") {
-            return Ok(SystemId::Auto);
-        }
-        match t.parse::<i64>() {
-            Ok(n) => SystemId::parse_number(n),
-            Err(_) => Err(format!("'{s}' is not \"auto\" or a system id in 1..255")),
-        }
-    }
-}
-
-impl fmt::Display for SystemId {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SystemId::Auto => f.write_str("auto"),
-            SystemId::Fixed(id) => write!(f, "{id}"),
-        }
-    }
-}
-
-impl Serialize for SystemId {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        match self {
-            SystemId::Auto => s.serialize_str("auto"),
-            SystemId::Fixed(id) => s.serialize_u8(*id),
-        }
-    }
-}
-
-impl<'de> Deserialize<'de> for SystemId {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        #[serde(untagged)]
-        enum Raw {
-            Number(i64),
-            Text(String),
-        }
-        let parsed = match Raw::deserialize(d)? {
-            Raw::Number(n) => SystemId::parse_number(n),
-            Raw::Text(s) => s.parse(),
-        };
-        parsed.map_err(serde::de::Error::custom)
-    }
-}
-
-/// `telemetry.gyro_source` in the file: the source's name with underscores
-/// (`raw_imu`), as the shipped config writes it; dashes (`raw-imu`, the CLI
-/// form of `uavdiag inspect`) are accepted too.
-mod imu_source_name {
-    use super::ImuSource;
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(src: &ImuSource, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(&src.name().replace('-', "_"))
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<ImuSource, D::Error> {
-        let text = String::deserialize(d)?;
-        text.parse().map_err(serde::de::Error::custom)
-    }
-}
-
-/// `[telemetry]`: what is read from the autopilot and how it is resampled.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TelemetryConfig {
-    /// Source of the body rates (and accelerations): the telemetry's own type,
-    /// so the extractor and the stream requests cannot disagree.
-    #[serde(with = "imu_source_name")]
-    pub gyro_source: ImuSource,
-    /// The model's tick on the vehicle clock, Hz (the weights were trained at one rate).
-    pub rate_hz: f64,
-    /// Ask the autopilot for the streams (MAV_CMD_SET_MESSAGE_INTERVAL).
-    pub request_streams: bool,
-    /// Interval to ask for, milliseconds; absent = half a tick (2 × rate_hz).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub request_interval_ms: Option<u32>,
-    /// Longest hole in a stream the resampler bridges, seconds; longer is a gap.
-    pub max_gap_s: f64,
-}
-
-impl Default for TelemetryConfig {
-    fn default() -> Self {
-        TelemetryConfig {
-            gyro_source: ImuSource::RawImu,
-            rate_hz: 10.0,
-            request_streams: true,
-            request_interval_ms: None,
-            max_gap_s: 0.5,
-        }
-    }
-}
-
-impl TelemetryConfig {
-    /// The IMU message to stream: the gyro's, which also carries the
-    /// accelerations; with `attitude` the rates come from ATTITUDE and the
-    /// accelerations still need RAW_IMU.
-    pub fn imu_message_name(&self) -> &'static str {
-        self.gyro_source.accel_message()
-    }
-
-    /// The MAVLink id of [`Self::imu_message_name`].
-    pub fn imu_message_id(&self) -> u32 {
-        use mavlink::Message;
-        let name = self.imu_message_name();
-        mavlink::dialects::ardupilotmega::MavMessage::message_id_from_name(name)
-            .unwrap_or_else(|| unreachable!("{name} is a message of the dialect"))
-    }
-
-    /// The stream interval to request, microseconds.
-    pub fn request_interval_us(&self) -> u32 {
-        match self.request_interval_ms {
-            Some(ms) => ms.saturating_mul(1000),
-            None => (1e6 / (2.0 * self.rate_hz)).round() as u32,
-        }
-    }
-}
-
-/// `[model]`: the weights and how inference runs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ModelConfig {
-    /// Weights file (safetensors with `uavdiag` metadata).
-    pub path: PathBuf,
-    /// CPU threads for inference.
-    pub threads: usize,
-    /// How the model runs: streaming when it can (auto), or forced.
-    pub engine: EngineChoice,
-}
-
-impl Default for ModelConfig {
-    fn default() -> Self {
-        ModelConfig {
-            path: PathBuf::from("models/stdgcn.safetensors"),
-            threads: 1,
-            engine: EngineChoice::Auto,
-        }
-    }
-}
-
-/// `model.engine`: how the model is run at each tick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum EngineChoice {
-    /// Streaming when the model has valid padding (and no yaw level), else full.
-    #[default]
-    Auto,
-    /// Recompute the whole window at every tick.
-    Full,
-    /// One new column per layer per tick; refused for a model that cannot.
-    Streaming,
-}
-
-impl fmt::Display for EngineChoice {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            EngineChoice::Auto => "auto",
-            EngineChoice::Full => "full",
-            EngineChoice::Streaming => "streaming",
-        })
-    }
-}
-
-/// `[decision]`: how per-tick inferences become a diagnosis.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DecisionConfig {
-    /// A tick votes for a fault when that class's probability reaches this.
-    pub alarm_threshold: f32,
-    /// Consecutive fault ticks (same class) before a fault is raised or changed.
-    pub raise_ticks: u32,
-    /// A tick votes healthy when P(healthy) reaches this.
-    pub clear_threshold: f32,
-    /// Consecutive healthy ticks before a raised fault clears.
-    pub clear_ticks: u32,
-    /// Seconds without a needed telemetry stream before the diagnosis goes STALE.
-    pub stale_timeout_s: f64,
-}
-
-impl Default for DecisionConfig {
-    fn default() -> Self {
-        DecisionConfig {
-            alarm_threshold: 0.9,
-            raise_ticks: 5,
-            clear_threshold: 0.7,
-            clear_ticks: 20,
-            stale_timeout_s: 1.0,
-        }
-    }
 }
 
 /// `[report]`: what uavdiag sends back on the link.
@@ -311,49 +70,6 @@ fn invalid(key: &'static str, message: impl Into<String>) -> ConfigError {
     ConfigError::Invalid {
         key,
         message: message.into(),
-    }
-}
-
-/// The transports a connection string may name.
-pub const URL_SCHEMES: [&str; 5] = ["udpin", "udpout", "tcpin", "tcpout", "serial"];
-
-/// Checks a connection string's form (not whether it can be opened).
-pub fn check_url(url: &str) -> Result<(), String> {
-    let expected = "expected udpin:, udpout:, tcpin:, tcpout:, serial:";
-    let Some((scheme, rest)) = url.split_once(':') else {
-        return Err(format!("'{url}' has no scheme ({expected})"));
-    };
-    if !URL_SCHEMES.contains(&scheme) {
-        return Err(format!("unknown scheme '{scheme}' ({expected})"));
-    }
-    // Both forms end in ":NUMBER" (port or baud); the part before may hold ':' (IPv6).
-    let Some((head, tail)) = rest.rsplit_once(':') else {
-        let what = if scheme == "serial" {
-            "PATH:BAUD"
-        } else {
-            "ADDR:PORT"
-        };
-        return Err(format!("'{url}' is not {scheme}:{what}"));
-    };
-    if head.is_empty() {
-        return Err(format!("'{url}' has an empty address"));
-    }
-    if scheme == "serial" {
-        match tail.parse::<u32>() {
-            Ok(b) if b > 0 => Ok(()),
-            _ => Err(format!(
-                "'{url}': baud rate '{tail}' is not a positive number"
-            )),
-        }
-    } else {
-        let port = tail
-            .parse::<u16>()
-            .map_err(|_| format!("'{url}': port '{tail}' is not a number in 0..65535"))?;
-        // Port 0 makes sense only for listening (the OS picks one: tests).
-        if port == 0 && scheme.ends_with("out") {
-            return Err(format!("'{url}': port 0 cannot be connected to"));
-        }
-        Ok(())
     }
 }
 
@@ -576,29 +292,6 @@ pub struct Overrides {
     pub alarm_threshold: Option<f32>,
 }
 
-/// Arguments of `uavdiag run`: a config file and overrides.
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct RunArgs {
-    /// Configuration file (TOML); without it the built-in defaults apply.
-    #[arg(long, short, value_name = "PATH")]
-    pub config: Option<PathBuf>,
-    #[command(flatten)]
-    pub overrides: Overrides,
-}
-
-impl RunArgs {
-    /// The configuration to run with: file (or defaults), then overrides, validated.
-    pub fn resolve(&self) -> Result<Config, ConfigError> {
-        let mut config = match &self.config {
-            Some(path) => Config::load(path)?,
-            None => Config::default(),
-        };
-        config.apply_overrides(&self.overrides);
-        config.validate()?;
-        Ok(config)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -696,53 +389,12 @@ mod tests {
     }
 
     #[test]
-    fn overrides_win_and_are_validated() {
-        let args = RunArgs {
-            config: None,
-            overrides: Overrides {
-                link: Some("tcpout:127.0.0.1:5760".into()),
-                system_id: Some(SystemId::Fixed(3)),
-                gyro_source: Some(ImuSource::ScaledImu2),
-                no_request_streams: true,
-                alarm_threshold: Some(0.95),
-                ..Overrides::default()
-            },
-        };
-        let c = args.resolve().unwrap();
-        assert_eq!(c.link.url, "tcpout:127.0.0.1:5760");
-        assert_eq!(c.link.system_id, SystemId::Fixed(3));
-        assert_eq!(c.telemetry.gyro_source, ImuSource::ScaledImu2);
-        assert!(!c.telemetry.request_streams);
-        assert_eq!(c.decision.alarm_threshold, 0.95);
-
-        let bad = RunArgs {
-            config: None,
-            overrides: Overrides {
-                alarm_threshold: Some(1.7),
-                ..Overrides::default()
-            },
-        };
-        assert_eq!(
-            bad.resolve().unwrap_err().to_string(),
-            "decision.alarm_threshold: 1.7 is outside 0..1"
-        );
-    }
-
-    #[test]
     fn the_engine_is_auto_by_default_and_named_when_wrong() {
         assert_eq!(Config::default().model.engine, EngineChoice::Auto);
         let c = parse("[model]\nengine = \"streaming\"\n").unwrap();
         assert_eq!(c.model.engine, EngineChoice::Streaming);
         let e = err("[model]\nengine = \"fast\"\n");
         assert!(e.contains("fast") && e.contains("engine"), "{e}");
-        let args = RunArgs {
-            config: None,
-            overrides: Overrides {
-                engine: Some(EngineChoice::Full),
-                ..Overrides::default()
-            },
-        };
-        assert_eq!(args.resolve().unwrap().model.engine, EngineChoice::Full);
     }
 
     #[test]

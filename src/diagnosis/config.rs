@@ -1,0 +1,32 @@
+//! `[decision]` of the configuration: how per-tick inferences become a
+//! diagnosis (the [`super::decide::Decider`]'s thresholds and counts).
+
+use serde::{Deserialize, Serialize};
+
+/// `[decision]`: how per-tick inferences become a diagnosis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecisionConfig {
+    /// A tick votes for a fault when that class's probability reaches this.
+    pub alarm_threshold: f32,
+    /// Consecutive fault ticks (same class) before a fault is raised or changed.
+    pub raise_ticks: u32,
+    /// A tick votes healthy when P(healthy) reaches this.
+    pub clear_threshold: f32,
+    /// Consecutive healthy ticks before a raised fault clears.
+    pub clear_ticks: u32,
+    /// Seconds without a needed telemetry stream before the diagnosis goes STALE.
+    pub stale_timeout_s: f64,
+}
+
+impl Default for DecisionConfig {
+    fn default() -> Self {
+        DecisionConfig {
+            alarm_threshold: 0.9,
+            raise_ticks: 5,
+            clear_threshold: 0.7,
+            clear_ticks: 20,
+            stale_timeout_s: 1.0,
+        }
+    }
+}

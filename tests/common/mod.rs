@@ -1,0 +1,22 @@
+//! The one test-support module of the integration tests (`mod common;` in a
+//! test file). Each test binary uses a different subset.
+//!
+//! - [`mavlink`]: frames encoded and decoded on the test's side;
+//!   [`net`]: free loopback ports; [`tempdir`]: a directory removed at drop;
+//!   [`data`]: where the real logs are; [`model`]: random models and
+//!   flight-like windows.
+//! - [`e2e`]: the daemon in-process and a simulated autopilot on loopback;
+//!   [`daemon`]: the daemon's link with a responder of its own parts;
+//!   [`vehicle`]: a UDP peer for the vehicle, replay and demo tests;
+//!   [`plot`]: a synthetic flight and PNGs read back.
+#![allow(dead_code, unused_imports)]
+
+pub mod daemon;
+pub mod data;
+pub mod e2e;
+pub mod mavlink;
+pub mod model;
+pub mod net;
+pub mod plot;
+pub mod tempdir;
+pub mod vehicle;
