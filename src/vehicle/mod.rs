@@ -13,7 +13,7 @@
 //!   [`healthy_std`] the std(x) they scale with.
 //! - [`demo`]: `uavdiag demo`, vehicle and daemon in one process, faults
 //!   injected one after another, what the daemon sends printed live
-//!   ([`demo_timeline`]) and scored ([`demo_score`]); [`demo_cli`] runs it
+//!   ([`demo_timeline`]) and scored ([`demo_score`]); `cli::demo` runs it
 //!   with the real daemon.
 //! - [`link`]: the vehicle's end of a connection; [`pacer`]: vehicle time
 //!   against wall-clock time.
