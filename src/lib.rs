@@ -24,7 +24,9 @@ pub mod vehicle;
 
 // Training and evaluation.
 pub mod breakdown;
+pub mod calibration;
 pub mod dataset;
+pub mod epoch_data;
 pub mod flights;
 pub mod metrics;
 pub mod train;

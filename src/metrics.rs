@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use crate::breakdown::FaultBreakdown;
+use crate::calibration::Reliability;
 use crate::classes::{FaultClass, N_CLASSES};
 use crate::variables::Var;
 
@@ -34,6 +35,9 @@ pub struct Confusion {
     /// Faulty windows by variable, class and coverage (filled by the caller
     /// that knows the coverage, e.g. `train::evaluate`).
     pub faulty: FaultBreakdown,
+    /// Accuracy by confidence of the class head (filled by the caller that
+    /// has the probabilities, e.g. `train::evaluate`).
+    pub reliability: Reliability,
 }
 
 impl Confusion {

@@ -15,10 +15,13 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
+use crate::calibration;
 use crate::classes::FaultClass;
 use crate::dataset::{Dataset, Example};
+use crate::epoch_data::{Epoch, EpochData};
 use crate::metrics::Confusion;
-use crate::model::{self, ModelConfig, ModelMeta, Provenance, Stdgcn};
+use crate::model::{self, Heads, ModelConfig, ModelMeta, Provenance, Stdgcn};
+use crate::series::FlightSeries;
 use crate::variables::{Sample, Var, N_VARS};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -37,6 +40,27 @@ pub struct TrainConfig {
     /// must be the one trained) instead of fresh ones.
     #[serde(default)]
     pub init: Option<PathBuf>,
+    /// Linear warm-up of the learning rate over this many steps, then a
+    /// cosine decay to `min_lr_ratio · learning_rate` at the last step
+    /// (0: a constant learning rate, the paper's).
+    #[serde(default)]
+    pub warmup_steps: usize,
+    #[serde(default)]
+    pub min_lr_ratio: f64,
+    /// Clip the gradient's global L2 norm to this (0: no clipping).
+    #[serde(default)]
+    pub clip_norm: f64,
+    /// Weight of the per-node class loss (models with `node_classes`).
+    #[serde(default)]
+    pub node_loss_weight: f64,
+    /// Put the difference orders on one scale during training (see
+    /// [`model::input_scale`]); folded into the weights when saved.
+    #[serde(default)]
+    pub scale_orders: bool,
+    /// Fit a softmax temperature for each head on the validation windows and
+    /// fold it into the last layers, so that probabilities are calibrated.
+    #[serde(default)]
+    pub calibrate: bool,
 }
 
 impl Default for TrainConfig {
@@ -50,6 +74,12 @@ impl Default for TrainConfig {
             seed: 0,
             progress: true,
             init: None,
+            warmup_steps: 0,
+            min_lr_ratio: 0.0,
+            clip_norm: 0.0,
+            node_loss_weight: 0.0,
+            scale_orders: false,
+            calibrate: false,
         }
     }
 }
@@ -57,6 +87,12 @@ impl Default for TrainConfig {
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct EpochStats {
     pub epoch: usize,
+    /// Optimizer steps taken by the end of this epoch, and the learning
+    /// rate of the last one.
+    #[serde(default)]
+    pub steps: usize,
+    #[serde(default)]
+    pub lr: f64,
     pub train_loss: f64,
     pub train_acc: f64,
     pub val_loss: f64,
@@ -73,6 +109,25 @@ pub struct Trained {
     pub history: Vec<EpochStats>,
     pub best_epoch: usize,
     pub seconds: f64,
+    /// Training windows seen over all epochs (for CPU per window).
+    pub windows_seen: usize,
+    /// The fitted temperatures (class head, variable head), when calibrated.
+    pub temperatures: Option<(f64, f64)>,
+}
+
+/// Where each epoch's training windows come from.
+pub enum TrainWindows<'a> {
+    /// The same windows every epoch, reshuffled.
+    Fixed {
+        ds: &'a Dataset,
+        examples: &'a [Example],
+    },
+    /// New flights and fault placements every epoch, beside the fixed
+    /// training flights (which get new faults too).
+    Fresh {
+        data: &'a EpochData,
+        fixed: &'a [FlightSeries],
+    },
 }
 
 impl Trained {
@@ -147,7 +202,34 @@ pub fn train(
     rate_hz: f64,
     provenance: Provenance,
 ) -> Result<Trained> {
-    anyhow::ensure!(!train.is_empty(), "training set is empty");
+    train_windows(
+        TrainWindows::Fixed {
+            ds,
+            examples: train,
+        },
+        ds,
+        val,
+        model_cfg,
+        cfg,
+        checkpoint_dir,
+        rate_hz,
+        provenance,
+    )
+}
+
+/// Train on the windows `source` gives each epoch, early-stop on `val`
+/// (examples of `val_ds`, flights never trained on).
+#[allow(clippy::too_many_arguments)]
+pub fn train_windows(
+    source: TrainWindows,
+    val_ds: &Dataset,
+    val: &[Example],
+    model_cfg: &ModelConfig,
+    cfg: &TrainConfig,
+    checkpoint_dir: Option<&Path>,
+    rate_hz: f64,
+    provenance: Provenance,
+) -> Result<Trained> {
     let device = Device::Cpu;
     let start = match &cfg.init {
         Some(path) => Some(
@@ -156,6 +238,18 @@ pub fn train(
         ),
         None => None,
     };
+    // Epoch 1's windows come first: a fresh source's normalisation and
+    // order scales are measured on them.
+    let first = match &source {
+        TrainWindows::Fixed { .. } => None,
+        TrainWindows::Fresh { data, fixed } => Some(data.epoch(1, fixed, cfg.seed)?),
+    };
+    let (fit_ds, fit_ex): (&Dataset, &[Example]) = match (&source, &first) {
+        (TrainWindows::Fixed { ds, examples }, _) => (ds, examples),
+        (_, Some(e)) => (&e.dataset, &e.examples),
+        (TrainWindows::Fresh { .. }, None) => unreachable!("epoch 1 is drawn above"),
+    };
+    anyhow::ensure!(!fit_ex.is_empty(), "training set is empty");
     let (mean, std) = match &start {
         Some((from, _)) => {
             anyhow::ensure!(
@@ -167,20 +261,36 @@ pub fn train(
             );
             (from.norm_mean, from.norm_std)
         }
-        None => fit_normalization(ds, train),
+        None => fit_normalization(fit_ds, fit_ex),
     };
     let mut meta = ModelMeta::new(model_cfg.clone(), mean, std, rate_hz, provenance);
     let varmap = VarMap::new();
     let vb = model::seeded_var_builder(&varmap, cfg.seed, DType::F32, &device);
     let adj = model::a_hat(model_cfg.use_graph, &device)?;
-    let net = Stdgcn::new(model_cfg, &adj, vb)?;
+    let mut net = Stdgcn::new(model_cfg, &adj, vb)?;
+    let scale = if cfg.scale_orders {
+        let x = healthy_inputs(fit_ds, fit_ex, &meta)?;
+        model::input_scale::measure(&net, &x)?
+    } else {
+        None
+    };
     if let Some((_, tensors)) = &start {
-        for (name, var) in varmap.data().lock().expect("varmap lock").iter() {
-            let t = tensors
-                .get(name)
-                .with_context(|| format!("the initial model has no tensor {name}"))?;
-            var.set(t)?;
+        let mut tensors = tensors.clone();
+        for name in varmap.data().lock().expect("varmap lock").keys() {
+            anyhow::ensure!(
+                tensors.contains_key(name),
+                "the initial model has no tensor {name}"
+            );
         }
+        if let Some(s) = &scale {
+            // The file holds the factors folded in; take them out again.
+            model::input_scale::fold(&mut tensors, s, true)?;
+        }
+        model::input_scale::assign(&varmap, &tensors)?;
+    }
+    if let Some(s) = &scale {
+        tracing::info!("difference orders scaled by {s:.3?}");
+        net.set_input_scale(Some(s))?;
     }
     let mut opt = AdamW::new(
         varmap.all_vars(),
@@ -190,56 +300,100 @@ pub fn train(
             ..Default::default()
         },
     )?;
+    let vars = varmap.all_vars();
 
     let mut rng = StdRng::seed_from_u64(cfg.seed);
-    let mut order: Vec<usize> = (0..train.len()).collect();
     let mut history = Vec::new();
     let mut best = (f64::INFINITY, 0usize);
     let started = Instant::now();
-    let bar = progress_bar(cfg, train.len());
+    let per_epoch = first.as_ref().map_or_else(
+        || match &source {
+            TrainWindows::Fixed { examples, .. } => examples.len(),
+            TrainWindows::Fresh { .. } => 0,
+        },
+        |e| e.examples.len(),
+    );
+    let schedule = Schedule {
+        peak: cfg.learning_rate,
+        min: cfg.learning_rate * cfg.min_lr_ratio,
+        warmup: cfg.warmup_steps,
+        total: cfg.epochs * per_epoch.div_ceil(cfg.batch_size.max(1)),
+    };
+    let bar = progress_bar(cfg, per_epoch);
+    let mut next = first;
+    let (mut step, mut windows_seen) = (0usize, 0usize);
+    let mut lr = cfg.learning_rate;
 
     for epoch in 1..=cfg.epochs {
         let t0 = Instant::now();
-        order.shuffle(&mut rng);
+        let fresh: Option<Epoch> = match &source {
+            TrainWindows::Fixed { .. } => None,
+            TrainWindows::Fresh { data, fixed } => Some(match next.take() {
+                Some(e) => e,
+                None => data.epoch(epoch, fixed, cfg.seed)?,
+            }),
+        };
+        let (ds, examples): (&Dataset, Vec<Example>) = match (&source, &fresh) {
+            (TrainWindows::Fixed { ds, examples }, _) => {
+                let mut ex = examples.to_vec();
+                ex.shuffle(&mut rng);
+                (ds, ex)
+            }
+            (_, Some(e)) => (&e.dataset, e.examples.clone()),
+            (TrainWindows::Fresh { .. }, None) => unreachable!("drawn above"),
+        };
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
         if let Some(b) = &bar {
             b.reset();
+            b.set_length(examples.len() as u64);
             b.set_prefix(format!("epoch {epoch}/{}", cfg.epochs));
         }
-        for chunk in order.chunks(cfg.batch_size) {
-            let batch: Vec<Example> = chunk.iter().map(|&i| train[i]).collect();
-            let (x, y, yv, mask) = tensors(ds, &batch, &meta, &device)?;
-            let (logits, node_logits) = net.forward_t(&x, true)?;
-            let loss = joint_loss(&logits, &node_logits, &y, &yv, &mask, cfg.var_loss_weight)?;
-            opt.backward_step(&loss)?;
+        for batch in examples.chunks(cfg.batch_size) {
+            step += 1;
+            if cfg.warmup_steps > 0 || cfg.min_lr_ratio > 0.0 {
+                lr = schedule.at(step);
+                opt.set_learning_rate(lr);
+            }
+            let b = tensors(ds, batch, &meta, &device)?;
+            let heads = net.forward_heads(&b.x, true)?;
+            let loss = joint_loss(&heads, &b, cfg)?;
+            let mut grads = loss.backward()?;
+            if cfg.clip_norm > 0.0 {
+                clip_gradients(&mut grads, &vars, cfg.clip_norm)?;
+            }
+            opt.step(&grads)?;
             let l = loss.to_scalar::<f32>()? as f64;
             loss_sum += l * batch.len() as f64;
-            correct += count_correct(&logits, &y)?;
+            correct += count_correct(&heads.class, &b.y)?;
             seen += batch.len();
             if let Some(b) = &bar {
                 b.inc(batch.len() as u64);
                 b.set_message(format!(
-                    "loss {:.4} acc {:.3}",
+                    "loss {:.4} acc {:.3} lr {lr:.2e}",
                     loss_sum / seen as f64,
                     correct as f64 / seen as f64
                 ));
             }
         }
+        windows_seen += seen;
         let (val_loss, val_acc) = if val.is_empty() {
             (f64::NAN, f64::NAN)
         } else {
-            evaluate_loss(&net, ds, val, &meta, cfg, &device)?
+            evaluate_loss(&net, val_ds, val, &meta, cfg, &device)?
         };
         let stats = EpochStats {
             epoch,
-            train_loss: loss_sum / seen as f64,
-            train_acc: correct as f64 / seen as f64,
+            steps: step,
+            lr,
+            train_loss: loss_sum / seen.max(1) as f64,
+            train_acc: correct as f64 / seen.max(1) as f64,
             val_loss,
             val_acc,
             seconds: t0.elapsed().as_secs_f64(),
         };
         tracing::info!(
-            "epoch {epoch}: train loss {:.4} acc {:.4}, val loss {:.4} acc {:.4} ({:.1} s)",
+            "epoch {epoch} ({} windows, step {step}, lr {lr:.2e}): train loss {:.4} acc {:.4}, val loss {:.4} acc {:.4} ({:.1} s)",
+            seen,
             stats.train_loss,
             stats.train_acc,
             stats.val_loss,
@@ -257,16 +411,21 @@ pub fn train(
             best = (score, epoch);
         }
         if let Some(dir) = checkpoint_dir {
-            meta.provenance.metrics =
-                serde_json::json!({ "epoch": epoch, "val_acc": val_acc, "val_loss": val_loss });
-            model::save(
+            meta.provenance.metrics = serde_json::json!({ "epoch": epoch, "step": step, "val_acc": val_acc, "val_loss": val_loss });
+            save_folded(
                 &varmap,
+                scale.as_deref(),
                 &meta,
-                dir.join(format!("epoch-{epoch:03}.safetensors")),
+                &dir.join(format!("epoch-{epoch:03}.safetensors")),
             )
             .with_context(|| format!("writing checkpoint of epoch {epoch}"))?;
             if improved {
-                model::save(&varmap, &meta, dir.join("best.safetensors"))?;
+                save_folded(
+                    &varmap,
+                    scale.as_deref(),
+                    &meta,
+                    &dir.join("best.safetensors"),
+                )?;
             }
         }
         if cfg.patience > 0 && epoch - best.1 >= cfg.patience {
@@ -280,6 +439,14 @@ pub fn train(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    // From here on the weights hold the order scales (checkpoints are
+    // written folded; the live weights are folded now).
+    if let Some(s) = &scale {
+        let mut t = model::input_scale::snapshot(&varmap)?;
+        model::input_scale::fold(&mut t, s, false)?;
+        model::input_scale::assign(&varmap, &t)?;
+        net.set_input_scale(None)?;
+    }
     // Continue with the best epoch's weights.
     if let Some(dir) = checkpoint_dir {
         let best_path = dir.join("best.safetensors");
@@ -287,6 +454,18 @@ pub fn train(
             varmap_load(&varmap, &best_path)?;
         }
     }
+    let temperatures = if cfg.calibrate && !val.is_empty() {
+        let t = calibrate(&varmap, &net, val_ds, val, &meta, &device)?;
+        tracing::info!(
+            "calibrated on {} validation windows: temperature {:.3} (class), {:.3} (variable)",
+            val.len(),
+            t.0,
+            t.1
+        );
+        Some(t)
+    } else {
+        None
+    };
     Ok(Trained {
         varmap,
         model: net,
@@ -294,7 +473,133 @@ pub fn train(
         history,
         best_epoch: best.1,
         seconds: started.elapsed().as_secs_f64(),
+        windows_seen,
+        temperatures,
     })
+}
+
+/// The learning rate at a step (1-based): linear warm-up, then cosine decay.
+struct Schedule {
+    peak: f64,
+    min: f64,
+    warmup: usize,
+    total: usize,
+}
+
+impl Schedule {
+    fn at(&self, step: usize) -> f64 {
+        if step <= self.warmup {
+            return self.peak * step as f64 / self.warmup.max(1) as f64;
+        }
+        let span = self.total.saturating_sub(self.warmup).max(1) as f64;
+        let p = ((step - self.warmup) as f64 / span).min(1.0);
+        self.min + (self.peak - self.min) * 0.5 * (1.0 + (std::f64::consts::PI * p).cos())
+    }
+}
+
+/// Scales the gradients so that their global L2 norm is at most `max`.
+fn clip_gradients(
+    grads: &mut candle_core::backprop::GradStore,
+    vars: &[candle_core::Var],
+    max: f64,
+) -> Result<()> {
+    let mut sq = 0f64;
+    for v in vars {
+        if let Some(g) = grads.get(v.as_tensor()) {
+            sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
+        }
+    }
+    let norm = sq.sqrt();
+    if norm > max && norm.is_finite() {
+        let k = max / norm;
+        for v in vars {
+            if let Some(g) = grads.remove(v.as_tensor()) {
+                grads.insert(v.as_tensor(), (g * k)?);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Up to 512 healthy windows of a training set as model input (where the
+/// order scales are measured).
+fn healthy_inputs(ds: &Dataset, ex: &[Example], meta: &ModelMeta) -> Result<Tensor> {
+    let mut windows: Vec<&[Sample]> = ex
+        .iter()
+        .filter(|e| e.class == FaultClass::Healthy)
+        .take(512)
+        .map(|e| ds.window_of(e))
+        .collect();
+    if windows.is_empty() {
+        windows = ex.iter().take(512).map(|e| ds.window_of(e)).collect();
+    }
+    Ok(meta.preprocess(&windows)?)
+}
+
+/// Saves `varmap` with the order scales (if any) folded into a copy.
+fn save_folded(
+    varmap: &VarMap,
+    scale: Option<&[f32]>,
+    meta: &ModelMeta,
+    path: &Path,
+) -> Result<()> {
+    match scale {
+        None => model::save(varmap, meta, path)?,
+        Some(s) => {
+            let mut t = model::input_scale::snapshot(varmap)?;
+            model::input_scale::fold(&mut t, s, false)?;
+            model::save(&model::input_scale::varmap_of(t)?, meta, path)?;
+        }
+    }
+    Ok(())
+}
+
+/// Fits a temperature to each head on `val` and folds it into the head's
+/// last linear (logits / T = (W/T)·h + b/T), so that the saved model's
+/// probabilities are calibrated with no change to how it runs.
+fn calibrate(
+    varmap: &VarMap,
+    net: &Stdgcn,
+    ds: &Dataset,
+    val: &[Example],
+    meta: &ModelMeta,
+    device: &Device,
+) -> Result<(f64, f64)> {
+    let (mut class_logits, mut labels) = (Vec::new(), Vec::new());
+    let (mut var_logits, mut var_labels) = (Vec::new(), Vec::new());
+    for chunk in val.chunks(64) {
+        let b = tensors(ds, chunk, meta, device)?;
+        let (c, n) = net.forward_t(&b.x, false)?;
+        let c = c.to_vec2::<f32>()?;
+        let n = n.to_vec2::<f32>()?;
+        for ((e, c), n) in chunk.iter().zip(c).zip(n) {
+            class_logits.push(c);
+            labels.push(e.class.index());
+            if let Some(v) = e.var {
+                var_logits.push(n);
+                var_labels.push(v.index());
+            }
+        }
+    }
+    let t_class = calibration::fit_temperature(&class_logits, &labels);
+    let t_var = if var_labels.is_empty() {
+        1.0
+    } else {
+        calibration::fit_temperature(&var_logits, &var_labels)
+    };
+    let mut t = model::input_scale::snapshot(varmap)?;
+    for (layer, temp) in [("head.fc2", t_class), ("head.node", t_var)] {
+        for part in ["weight", "bias"] {
+            let name = format!("{layer}.{part}");
+            let w = t
+                .get(&name)
+                .with_context(|| format!("calibration: no tensor {name}"))?;
+            let scaled = (w / temp)?;
+            t.insert(name, scaled);
+        }
+    }
+    model::input_scale::assign(varmap, &t)?;
+    Ok((t_class, t_var))
 }
 
 fn varmap_load(varmap: &VarMap, path: &Path) -> Result<()> {
@@ -312,14 +617,25 @@ fn progress_bar(cfg: &TrainConfig, n: usize) -> Option<ProgressBar> {
         .then(|| crate::progress::bar(n as u64, "epoch"))
 }
 
-/// Inputs and labels of a batch: x [B,T,N], class labels [B], variable
-/// labels [B] (0 where unknown) and the mask of windows whose variable is known.
-fn tensors(
-    ds: &Dataset,
-    batch: &[Example],
-    meta: &ModelMeta,
-    device: &Device,
-) -> Result<(Tensor, Tensor, Tensor, Tensor)> {
+/// Inputs and labels of a batch.
+struct Batch {
+    /// `[B, T, N]`, normalised.
+    x: Tensor,
+    /// Class labels `[B]`.
+    y: Tensor,
+    /// Faulty-variable labels `[B]` (0 where unknown) and the mask of the
+    /// windows whose variable is known `[B]`.
+    yv: Tensor,
+    mask: Tensor,
+    /// Per-node class labels `[B·N]` (the class on the faulty variable,
+    /// healthy elsewhere; every node when all are faulted) and their weights
+    /// `[B·N]`: a faulty node counts as much as all the healthy nodes of its
+    /// window, so "healthy everywhere" does not swamp it.
+    node_y: Tensor,
+    node_w: Tensor,
+}
+
+fn tensors(ds: &Dataset, batch: &[Example], meta: &ModelMeta, device: &Device) -> Result<Batch> {
     let windows: Vec<&[Sample]> = batch.iter().map(|e| ds.window_of(e)).collect();
     let x = meta.preprocess(&windows)?;
     let y: Vec<u32> = batch.iter().map(|e| e.class.index() as u32).collect();
@@ -331,34 +647,53 @@ fn tensors(
         .iter()
         .map(|e| if e.var.is_some() { 1.0 } else { 0.0 })
         .collect();
+    let healthy = FaultClass::Healthy.index() as u32;
+    let mut node_y = Vec::with_capacity(batch.len() * N_VARS);
+    let mut node_w = Vec::with_capacity(batch.len() * N_VARS);
+    for e in batch {
+        let class = e.class.index() as u32;
+        for k in 0..N_VARS {
+            let faulty = match e.var {
+                Some(v) => v.index() == k,
+                None => e.class.is_fault(),
+            };
+            node_y.push(if faulty { class } else { healthy });
+            let lone_fault = faulty && e.var.is_some();
+            node_w.push(if lone_fault { (N_VARS - 1) as f32 } else { 1.0 });
+        }
+    }
     let n = batch.len();
-    Ok((
+    Ok(Batch {
         x,
-        Tensor::from_vec(y, n, device)?,
-        Tensor::from_vec(yv, n, device)?,
-        Tensor::from_vec(mask, n, device)?,
-    ))
+        y: Tensor::from_vec(y, n, device)?,
+        yv: Tensor::from_vec(yv, n, device)?,
+        mask: Tensor::from_vec(mask, n, device)?,
+        node_y: Tensor::from_vec(node_y, n * N_VARS, device)?,
+        node_w: Tensor::from_vec(node_w, n * N_VARS, device)?,
+    })
 }
 
 /// Class cross-entropy + w · (variable cross-entropy over the windows whose
-/// faulty variable is known).
-fn joint_loss(
-    logits: &Tensor,
-    node_logits: &Tensor,
-    y: &Tensor,
-    yv: &Tensor,
-    mask: &Tensor,
-    w: f64,
-) -> Result<Tensor> {
-    let class_loss = loss::cross_entropy(logits, y)?;
-    let known = mask.sum_all()?.to_scalar::<f32>()?;
-    if known == 0.0 || w == 0.0 {
-        return Ok(class_loss);
+/// faulty variable is known) + w_node · (weighted per-node class
+/// cross-entropy, for models with that head).
+fn joint_loss(heads: &Heads, b: &Batch, cfg: &TrainConfig) -> Result<Tensor> {
+    let mut total = loss::cross_entropy(&heads.class, &b.y)?;
+    let known = b.mask.sum_all()?.to_scalar::<f32>()?;
+    if known > 0.0 && cfg.var_loss_weight != 0.0 {
+        let logp = candle_nn::ops::log_softmax(&heads.node, D::Minus1)?;
+        let picked = logp.gather(&b.yv.unsqueeze(1)?, 1)?.squeeze(1)?;
+        let var_loss = (picked.mul(&b.mask)?.sum_all()?.neg()? / known as f64)?;
+        total = (total + (var_loss * cfg.var_loss_weight)?)?;
     }
-    let logp = candle_nn::ops::log_softmax(node_logits, D::Minus1)?;
-    let picked = logp.gather(&yv.unsqueeze(1)?, 1)?.squeeze(1)?;
-    let var_loss = (picked.mul(mask)?.sum_all()?.neg()? / known as f64)?;
-    Ok((class_loss + (var_loss * w)?)?)
+    if let (Some(nc), true) = (&heads.node_class, cfg.node_loss_weight != 0.0) {
+        let classes = nc.dim(2)?;
+        let logp = candle_nn::ops::log_softmax(&nc.reshape(((), classes))?, D::Minus1)?;
+        let picked = logp.gather(&b.node_y.unsqueeze(1)?, 1)?.squeeze(1)?;
+        let w_sum = b.node_w.sum_all()?.to_scalar::<f32>()? as f64;
+        let node_loss = (picked.mul(&b.node_w)?.sum_all()?.neg()? / w_sum)?;
+        total = (total + (node_loss * cfg.node_loss_weight)?)?;
+    }
+    Ok(total)
 }
 
 fn count_correct(logits: &Tensor, y: &Tensor) -> Result<usize> {
@@ -380,12 +715,10 @@ fn evaluate_loss(
 ) -> Result<(f64, f64)> {
     let (mut loss_sum, mut correct) = (0.0, 0usize);
     for chunk in ex.chunks(cfg.batch_size.max(64)) {
-        let (x, y, yv, mask) = tensors(ds, chunk, meta, device)?;
-        let (logits, node_logits) = net.forward_t(&x, false)?;
-        loss_sum += joint_loss(&logits, &node_logits, &y, &yv, &mask, cfg.var_loss_weight)?
-            .to_scalar::<f32>()? as f64
-            * chunk.len() as f64;
-        correct += count_correct(&logits, &y)?;
+        let b = tensors(ds, chunk, meta, device)?;
+        let heads = net.forward_heads(&b.x, false)?;
+        loss_sum += joint_loss(&heads, &b, cfg)?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
+        correct += count_correct(&heads.class, &b.y)?;
     }
     Ok((loss_sum / ex.len() as f64, correct as f64 / ex.len() as f64))
 }
@@ -402,7 +735,8 @@ pub fn evaluate(
         let windows: Vec<&[Sample]> = chunk.iter().map(|e| ds.window_of(e)).collect();
         let out = diag.infer_batch(&windows)?;
         for (e, inf) in chunk.iter().zip(out) {
-            let (pred, _) = inf.class();
+            let (pred, confidence) = inf.class();
+            conf.reliability.add(confidence, pred == e.class);
             let fault_prob = 1.0 - inf.class_probs[FaultClass::Healthy.index()];
             let var = e.var.map(|v| (v, inf.variable().0));
             conf.add(e.class, pred, fault_prob, alarm_threshold, var);

@@ -9,6 +9,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use crate::dataset::{self, Dataset, DatasetConfig, Example, Protocol};
+use crate::epoch_data::EpochData;
 use crate::flights::{self, SimBatch};
 use crate::metrics::Confusion;
 use crate::model::{self, ModelConfig, Provenance, TemporalPadding};
@@ -48,6 +49,11 @@ impl FlightSource {
         self.import.config().resample.rate_hz
     }
 
+    /// The profiles flown, parsed.
+    pub fn profiles(&self) -> Result<Vec<Profile>> {
+        self.profiles.iter().map(|p| parse_profile(p)).collect()
+    }
+
     pub fn load(&self, progress: bool) -> Result<Vec<FlightSeries>> {
         let mut out = Vec::new();
         if let Some(dir) = &self.data {
@@ -61,11 +67,7 @@ impl FlightSource {
                 out.push(crate::series_csv::read_csv(&p)?);
             }
         } else if self.flights > 0 {
-            let profiles = self
-                .profiles
-                .iter()
-                .map(|p| parse_profile(p))
-                .collect::<Result<Vec<_>>>()?;
+            let profiles = self.profiles()?;
             let batch = SimBatch {
                 seeds: self.seed..self.seed + self.flights,
                 duration_s: self.duration,
@@ -231,6 +233,43 @@ pub struct TrainArgs {
     /// a temporary folder removed at the end.
     #[arg(long)]
     pub checkpoints: Option<PathBuf>,
+    /// New simulated flights every epoch (0: train on the fixed flights
+    /// only). The fixed flights (`--flights`/`--log`/`--data`) are split
+    /// into training and validation as without it; every epoch then flies
+    /// this many flights it has never flown, and faults them and the fixed
+    /// training flights afresh.
+    #[arg(long, default_value_t = 0)]
+    pub epoch_flights: u64,
+    /// First seed of the per-epoch flights: epoch e flies
+    /// SEED + (e − 1)·epoch-flights onwards. Keep it away from the seeds you
+    /// evaluate on.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub epoch_seed: u64,
+    /// Healthy windows kept per window of the rarest fault class, with
+    /// --epoch-flights (the fault classes are balanced to the rarest).
+    #[arg(long, default_value_t = 1.5)]
+    pub healthy_ratio: f64,
+    /// Learning-rate warm-up (steps), then cosine decay to
+    /// lr · --min-lr-ratio (0 and 0: a constant learning rate).
+    #[arg(long, default_value_t = 0)]
+    pub warmup: usize,
+    #[arg(long, default_value_t = 0.0)]
+    pub min_lr_ratio: f64,
+    /// Clip the gradient's global norm (0: off).
+    #[arg(long, default_value_t = 0.0)]
+    pub clip: f64,
+    /// Add the per-node class head and train it with this weight (0: no
+    /// such head).
+    #[arg(long, default_value_t = 0.0)]
+    pub node_loss: f64,
+    /// Put the difference orders on one scale (measured on healthy
+    /// windows, folded into the weights when saved).
+    #[arg(long)]
+    pub scale_orders: bool,
+    /// Fit softmax temperatures on the validation flights and fold them
+    /// into the model.
+    #[arg(long)]
+    pub calibrate: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -247,11 +286,15 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
     let flights = args.source.load(!args.quiet)?;
     let ds_cfg = args.dataset.config();
     let ds = Dataset::build(&flights, &ds_cfg)?;
+    let (train_flights, val_flights) =
+        dataset::split_flights(flights.len(), args.val_fraction, args.train_seed);
     let (train_ex, val_ex) = if args.random_split {
         ds.random_window_split(args.val_fraction, args.train_seed)
     } else {
-        let (tr, va) = dataset::split_flights(flights.len(), args.val_fraction, args.train_seed);
-        (ds.subset_flights(&tr), ds.subset_flights(&va))
+        (
+            ds.subset_flights(&train_flights),
+            ds.subset_flights(&val_flights),
+        )
     };
     tracing::info!(
         "{} flights → {} training and {} validation windows",
@@ -272,6 +315,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
                 PaddingArg::Same => TemporalPadding::Same,
                 PaddingArg::Valid => TemporalPadding::Valid,
             },
+            node_classes: args.node_loss > 0.0,
             ..ModelConfig::default()
         },
     };
@@ -283,6 +327,12 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         patience: args.patience,
         seed: args.train_seed,
         progress: !args.quiet,
+        warmup_steps: args.warmup,
+        min_lr_ratio: args.min_lr_ratio,
+        clip_norm: args.clip,
+        node_loss_weight: args.node_loss,
+        scale_orders: args.scale_orders,
+        calibrate: args.calibrate,
         ..TrainConfig::default()
     };
     let out_dir = args
@@ -310,9 +360,35 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         date: today(),
         metrics: serde_json::Value::Null,
     };
-    let mut trained = train::train(
+    let fixed_train: Vec<FlightSeries> =
+        train_flights.iter().map(|&i| flights[i].clone()).collect();
+    let epoch_data = EpochData {
+        flights: args.epoch_flights,
+        first_seed: args.epoch_seed,
+        duration_s: args.source.duration,
+        profiles: args.source.profiles()?,
+        rate_hz: args.source.rate(),
+        dataset: ds_cfg.clone(),
+        healthy_ratio: args.healthy_ratio,
+    };
+    let windows = if args.epoch_flights > 0 {
+        anyhow::ensure!(
+            !args.random_split,
+            "--epoch-flights trains on new flights every epoch; --random-split does not apply"
+        );
+        train::TrainWindows::Fresh {
+            data: &epoch_data,
+            fixed: &fixed_train,
+        }
+    } else {
+        train::TrainWindows::Fixed {
+            ds: &ds,
+            examples: &train_ex,
+        }
+    };
+    let mut trained = train::train_windows(
+        windows,
         &ds,
-        &train_ex,
         &val_ex,
         &model_cfg,
         &cfg,
@@ -332,6 +408,8 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         "best_epoch": trained.best_epoch,
         "epochs_run": trained.history.len(),
         "train_seconds": trained.seconds,
+        "windows_seen": trained.windows_seen,
+        "temperatures": trained.temperatures,
         "total_seconds": started.elapsed().as_secs_f64(),
     });
     trained.save(&args.out)?;

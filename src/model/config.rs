@@ -51,6 +51,12 @@ pub struct ModelConfig {
     /// window). Without a difference layer this removes yaw altogether.
     #[serde(default)]
     pub yaw_level: bool,
+    /// A per-node class head beside the paper's: every variable gets its own
+    /// 6-class logits (healthy where it is not the faulty one). Dense
+    /// supervision for training; the paper's global head stays the reported
+    /// answer. Off in files written before it existed.
+    #[serde(default)]
+    pub node_classes: bool,
 }
 
 impl Default for ModelConfig {
@@ -68,6 +74,7 @@ impl Default for ModelConfig {
             use_difference: true,
             temporal_padding: TemporalPadding::Same,
             yaw_level: false,
+            node_classes: false,
         }
     }
 }

@@ -20,6 +20,9 @@ pub struct Head {
     pub(crate) fc2: Linear,
     /// The per-node linear of the faulty-variable head.
     pub(crate) node: Linear,
+    /// The per-node class head (`head_channels → classes`, shared by all
+    /// nodes), when the configuration has one.
+    pub(crate) node_class: Option<Linear>,
 }
 
 impl Head {
@@ -33,6 +36,7 @@ impl Head {
         fc: usize,
         n_classes: usize,
         padding: TemporalPadding,
+        node_classes: bool,
         vb: VarBuilder,
     ) -> Result<Self> {
         Ok(Head {
@@ -40,7 +44,26 @@ impl Head {
             fc1: candle_nn::linear(head_channels * n_vars, fc, vb.pp("fc1"))?,
             fc2: candle_nn::linear(fc, n_classes, vb.pp("fc2"))?,
             node: candle_nn::linear(head_channels, 1, vb.pp("node"))?,
+            node_class: if node_classes {
+                Some(candle_nn::linear(
+                    head_channels,
+                    n_classes,
+                    vb.pp("node_class"),
+                )?)
+            } else {
+                None
+            },
         })
+    }
+
+    /// Per-node class logits `[B, N, classes]` from the pooled features
+    /// `[B, head_channels, N]`, if the head has them.
+    pub fn node_class_logits(&self, pooled: &Tensor) -> Result<Option<Tensor>> {
+        match &self.node_class {
+            None => Ok(None),
+            // contiguous(): see node_logits.
+            Some(l) => Ok(Some(l.forward(&pooled.transpose(1, 2)?.contiguous()?)?)),
+        }
     }
 
     /// Global average pooling over time of the head's gated convolution:
@@ -106,6 +129,7 @@ mod tests {
             16,
             6,
             TemporalPadding::Same,
+            false,
             VarBuilder::from_varmap(&vm, DType::F32, &dev),
         )
         .unwrap();

@@ -35,6 +35,21 @@ pub struct Stdgcn {
     pub(crate) yaw_mask: Option<Tensor>,
     pub(crate) blocks: Vec<Stgcm>,
     pub(crate) head: Head,
+    /// Training only: `[1, C_in, 1, 1]` factors on the difference orders,
+    /// so that every order enters on one scale. Not a parameter and not in
+    /// the weights file: [`super::input_scale::fold`] moves it into the
+    /// first STGCM's weights when the model is saved.
+    pub(crate) input_scale: Option<Tensor>,
+}
+
+/// Every output of one forward pass.
+pub struct Heads {
+    /// The paper's class logits `[B, classes]`.
+    pub class: Tensor,
+    /// Faulty-variable logits `[B, N]`.
+    pub node: Tensor,
+    /// Per-node class logits `[B, N, classes]`, with `config.node_classes`.
+    pub node_class: Option<Tensor>,
 }
 
 impl Stdgcn {
@@ -90,6 +105,7 @@ impl Stdgcn {
             config.fc,
             config.n_classes,
             padding,
+            config.node_classes,
             vb.pp("head"),
         )?;
         Ok(Stdgcn {
@@ -99,6 +115,50 @@ impl Stdgcn {
             yaw_mask,
             blocks,
             head,
+            input_scale: None,
+        })
+    }
+
+    /// Multiplies difference order k by `scale[k]` in every later forward
+    /// (training; see [`Self::input_scale`]). `None` removes it.
+    pub fn set_input_scale(&mut self, scale: Option<&[f32]>) -> Result<()> {
+        self.input_scale = match scale {
+            None => None,
+            Some(s) => {
+                let c = self.config.input_channels();
+                if s.len() != c {
+                    bail!("input scale needs {c} factors, got {}", s.len());
+                }
+                Some(Tensor::from_slice(s, (1, c, 1, 1), self.a_hat.device())?)
+            }
+        };
+        Ok(())
+    }
+
+    /// The factors set by [`Self::set_input_scale`].
+    pub fn input_scale(&self) -> Result<Option<Vec<f32>>> {
+        self.input_scale
+            .as_ref()
+            .map(|t| t.flatten_all()?.to_vec1::<f32>())
+            .transpose()
+    }
+
+    /// All heads at once (training and calibration).
+    pub fn forward_heads(&self, x: &Tensor, train: bool) -> Result<Heads> {
+        let mut pooled = None;
+        let (class, node) = self.forward_tapped(x, train, &mut |name, t| {
+            if name == "head.pool" {
+                pooled = Some(t.clone());
+            }
+        })?;
+        let node_class = match pooled {
+            Some(p) => self.head.node_class_logits(&p.squeeze(2)?)?,
+            None => None,
+        };
+        Ok(Heads {
+            class,
+            node,
+            node_class,
         })
     }
 
@@ -157,6 +217,9 @@ impl Stdgcn {
         }
         if let Some(mask) = &self.yaw_mask {
             h = h.broadcast_mul(mask)?;
+        }
+        if let Some(scale) = &self.input_scale {
+            h = h.broadcast_mul(scale)?;
         }
         for (i, block) in self.blocks.iter().enumerate() {
             h = block.forward_tapped(&h, train, &format!("stgcm{}", i + 1), tap)?;
