@@ -17,10 +17,14 @@ mkdir -p "$OUT"
 
 run() { # name, eval args...
   local name=$1; shift
-  "$BIN" eval "$MODEL" "$@" --json "$OUT/$name.json" --png "$OUT/$name.png" > "$OUT/$name.txt"
+  "$BIN" eval "$MODEL" "$@" --json "$OUT/$name.json" --png "$OUT/$name.png" \
+    --reliability-png "$OUT/$name.reliability.png" > "$OUT/$name.txt"
   echo "== $name: $*"
-  grep -E "^(accuracy|faulty-variable|healthy windows)" "$OUT/$name.txt"
+  grep -E "^(accuracy|faulty-variable|healthy windows|calibration)" "$OUT/$name.txt"
 }
+
+# The detector issue's headline set: 24 new seeds, the three trained profiles.
+run heldout-24 --flights 24 --seed 10000 --duration 120 --profiles manual,mission,mixed --fault-seed 10000
 
 run heldout-seeds --flights 12 --seed 10000 --duration 120 --profiles manual,mission,mixed --fault-seed 10000
 # The same seeds with 40 faulted copies per flight (480 faults): enough per
@@ -31,4 +35,14 @@ if [ -f "$REAL" ]; then
   run real-tlog --flights 0 --log "$REAL" --faults-per-flight 60 --fault-seed 30000
 else
   echo "== real-tlog: skipped, $REAL not found"
+fi
+
+# The daemon end to end: the demo's five faults on five seeds (--strict fails
+# on a missed fault or a false alarm; the score table is kept either way).
+if [ "${DEMO:-1}" = 1 ]; then
+  for s in 1 2 3 4 5; do
+    if "$BIN" demo --model "$MODEL" --seed "$s" --strict > "$OUT/demo-seed$s.txt" 2>&1; then r=pass; else r=FAIL; fi
+    echo "== demo --seed $s --strict: $r"
+    grep -E "^(result|false alarms)" "$OUT/demo-seed$s.txt" || true
+  done
 fi

@@ -23,6 +23,7 @@ pub mod telemetry;
 pub mod vehicle;
 
 // Training and evaluation.
+pub mod blind_spots;
 pub mod breakdown;
 pub mod calibration;
 pub mod dataset;

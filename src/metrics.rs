@@ -38,6 +38,10 @@ pub struct Confusion {
     /// Accuracy by confidence of the class head (filled by the caller that
     /// has the probabilities, e.g. `train::evaluate`).
     pub reliability: Reliability,
+    /// Faulty windows in a blind spot (see [`crate::blind_spots`]), and how
+    /// many of them were classed right anyway.
+    pub blind_windows: u64,
+    pub blind_correct: u64,
 }
 
 impl Confusion {
@@ -70,6 +74,15 @@ impl Confusion {
     pub fn accuracy(&self) -> f64 {
         let correct: u64 = (0..N_CLASSES).map(|i| self.matrix[i][i]).sum();
         ratio(correct, self.total())
+    }
+
+    /// Accuracy over the windows a model can see (blind spots left out).
+    pub fn visible_accuracy(&self) -> f64 {
+        let correct: u64 = (0..N_CLASSES).map(|i| self.matrix[i][i]).sum();
+        ratio(
+            correct - self.blind_correct,
+            self.total() - self.blind_windows,
+        )
     }
 
     pub fn var_accuracy(&self) -> f64 {
@@ -143,6 +156,15 @@ impl Confusion {
             self.total(),
             self.macro_f1()
         ));
+        if self.blind_windows > 0 {
+            s.push_str(&format!(
+                "accuracy {:.4} over the {} windows a model can see ({} in blind spots, {} of them right)\n",
+                self.visible_accuracy(),
+                self.total() - self.blind_windows,
+                self.blind_windows,
+                self.blind_correct
+            ));
+        }
         if self.var_total > 0 {
             s.push_str(&format!(
                 "faulty-variable accuracy {:.4} over {} faulty windows\n",

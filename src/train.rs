@@ -15,6 +15,7 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
+use crate::blind_spots;
 use crate::calibration;
 use crate::classes::FaultClass;
 use crate::dataset::{Dataset, Example};
@@ -61,6 +62,16 @@ pub struct TrainConfig {
     /// fold it into the last layers, so that probabilities are calibrated.
     #[serde(default)]
     pub calibrate: bool,
+    /// Squash normalised inputs (see `ModelMeta::input_squash`); a model
+    /// given by `init` keeps its own.
+    #[serde(default)]
+    pub input_squash: Option<f32>,
+    /// After training, re-estimate the batch-norm running statistics with
+    /// the final weights over this many training batches (forward passes in
+    /// training mode, no optimizer step). The running averages collected
+    /// during training trail weights that kept moving; 0: keep them.
+    #[serde(default)]
+    pub bn_refresh_batches: usize,
 }
 
 impl Default for TrainConfig {
@@ -80,6 +91,8 @@ impl Default for TrainConfig {
             node_loss_weight: 0.0,
             scale_orders: false,
             calibrate: false,
+            input_squash: None,
+            bn_refresh_batches: 0,
         }
     }
 }
@@ -264,6 +277,10 @@ pub fn train_windows(
         None => fit_normalization(fit_ds, fit_ex),
     };
     let mut meta = ModelMeta::new(model_cfg.clone(), mean, std, rate_hz, provenance);
+    meta.input_squash = match &start {
+        Some((from, _)) => from.input_squash,
+        None => cfg.input_squash,
+    };
     let varmap = VarMap::new();
     let vb = model::seeded_var_builder(&varmap, cfg.seed, DType::F32, &device);
     let adj = model::a_hat(model_cfg.use_graph, &device)?;
@@ -454,6 +471,21 @@ pub fn train_windows(
             varmap_load(&varmap, &best_path)?;
         }
     }
+    if cfg.bn_refresh_batches > 0 {
+        let fresh = match &source {
+            TrainWindows::Fixed { .. } => None,
+            TrainWindows::Fresh { data, fixed } => {
+                Some(data.epoch(cfg.epochs + 1, fixed, cfg.seed)?)
+            }
+        };
+        let (ds, ex): (&Dataset, &[Example]) = match (&source, &fresh) {
+            (TrainWindows::Fixed { ds, examples }, _) => (ds, examples),
+            (_, Some(e)) => (&e.dataset, &e.examples),
+            (TrainWindows::Fresh { .. }, None) => unreachable!("drawn above"),
+        };
+        let n = refresh_batch_norm(&net, ds, ex, &meta, cfg, &device)?;
+        tracing::info!("batch-norm statistics re-estimated over {n} training windows");
+    }
     let temperatures = if cfg.calibrate && !val.is_empty() {
         let t = calibrate(&varmap, &net, val_ds, val, &meta, &device)?;
         tracing::info!(
@@ -476,6 +508,30 @@ pub fn train_windows(
         windows_seen,
         temperatures,
     })
+}
+
+/// Forward passes in training mode over up to `cfg.bn_refresh_batches`
+/// batches of `ex`, so that the batch-norm running averages (momentum
+/// [`model::stgcm::BN_MOMENTUM`]) settle on the final weights. Returns the
+/// windows used.
+fn refresh_batch_norm(
+    net: &Stdgcn,
+    ds: &Dataset,
+    ex: &[Example],
+    meta: &ModelMeta,
+    cfg: &TrainConfig,
+    device: &Device,
+) -> Result<usize> {
+    let mut used = 0;
+    for chunk in ex
+        .chunks(cfg.batch_size.max(2))
+        .take(cfg.bn_refresh_batches)
+    {
+        let b = tensors(ds, chunk, meta, device)?;
+        net.forward_t(&b.x.detach(), true)?;
+        used += chunk.len();
+    }
+    Ok(used)
 }
 
 /// The learning rate at a step (1-based): linear warm-up, then cosine decay.
@@ -743,6 +799,11 @@ pub fn evaluate(
             if let (Some((v, named)), Some(ticks)) = (var, ds.fault_ticks(e)) {
                 conf.faulty
                     .add(v, e.class, ticks, pred == e.class, named == v);
+                let yaw_level = diag.meta().config.yaw_level;
+                if blind_spots::blind_spot(v, e.class, ticks, ds.window, yaw_level).is_some() {
+                    conf.blind_windows += 1;
+                    conf.blind_correct += u64::from(pred == e.class);
+                }
             }
         }
     }

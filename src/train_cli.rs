@@ -270,6 +270,16 @@ pub struct TrainArgs {
     /// into the model.
     #[arg(long)]
     pub calibrate: bool,
+    /// Squash normalised inputs beyond about C deviations (c·asinh(z/c);
+    /// every variable but yaw), so that a damaged signal cannot swamp the
+    /// batch statistics. Stored in the model; the daemon applies it too.
+    #[arg(long, value_name = "C")]
+    pub squash: Option<f32>,
+    /// After training, re-estimate batch-norm statistics with the final
+    /// weights over this many training batches (0: off). With --init and
+    /// --epochs 0 this post-processes a saved model (with --calibrate).
+    #[arg(long, default_value_t = 0)]
+    pub bn_refresh: usize,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -333,6 +343,8 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         node_loss_weight: args.node_loss,
         scale_orders: args.scale_orders,
         calibrate: args.calibrate,
+        input_squash: args.squash,
+        bn_refresh_batches: args.bn_refresh,
         ..TrainConfig::default()
     };
     let out_dir = args
@@ -425,7 +437,9 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
             val_acc: h.val_acc as f32,
         })
         .collect();
-    crate::plot::plot_training_curves(&history, &curves)?;
+    if !history.is_empty() {
+        crate::plot::plot_training_curves(&history, &curves)?;
+    }
     if args.checkpoints.is_none() {
         let _ = std::fs::remove_dir_all(&ckpt);
     }
@@ -460,6 +474,10 @@ pub struct EvalArgs {
     /// model: the model's file stem is appended to this name).
     #[arg(long)]
     pub png: Option<PathBuf>,
+    /// Draw the class head's reliability diagram here (accuracy against
+    /// confidence; one file per model as with --png).
+    #[arg(long)]
+    pub reliability_png: Option<PathBuf>,
 }
 
 pub fn run_eval(args: EvalArgs) -> Result<()> {
@@ -490,6 +508,15 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         );
         if !conf.faulty.is_empty() {
             println!("{}", conf.faulty.to_text(ds.window));
+        }
+        println!("{}", conf.reliability.to_text());
+        if let Some(p) = &args.reliability_png {
+            let p = if models.len() > 1 {
+                png_for(p, path)
+            } else {
+                p.clone()
+            };
+            crate::plot::plot_reliability(&conf.reliability, &path.display().to_string(), &p)?;
         }
         if let Some(p) = &args.png {
             let p = if models.len() > 1 {
@@ -587,6 +614,10 @@ pub fn summary(c: &Confusion) -> serde_json::Value {
         "healthy_alarms": c.healthy_alarms,
         "healthy_max_fault_prob": c.healthy_max_fault_prob,
         "confusion": c.matrix,
+        "expected_calibration_error": c.reliability.ece(),
+        "visible_accuracy": c.visible_accuracy(),
+        "blind_spot_windows": c.blind_windows,
+        "reliability": c.reliability.points(),
     })
 }
 

@@ -126,6 +126,11 @@ fn stream_and_compare(
 
 fn check_model(name: &str, cfg: ModelConfig, seed: u64, steps: usize) -> Worst {
     let (_vm, d) = random_model(&cfg, seed);
+    check_diagnoser(name, &d, seed, steps)
+}
+
+fn check_diagnoser(name: &str, d: &Diagnoser, seed: u64, steps: usize) -> Worst {
+    let d = d.clone();
     let mut s = StreamingStdgcn::new(&d).unwrap();
     let samples = flight(d.window() + steps, seed + 100);
     let mut worst = Worst::default();
@@ -169,6 +174,39 @@ fn without_graph_streams_exactly() {
         2,
         100,
     );
+}
+
+/// The per-node class head is a training aid beside the two heads the
+/// runner computes: a model that has it streams exactly all the same.
+#[test]
+fn with_the_node_class_head_streams_exactly() {
+    check_model(
+        "node-classes",
+        valid(ModelConfig {
+            node_classes: true,
+            ..Default::default()
+        }),
+        5,
+        100,
+    );
+}
+
+/// Inputs squashed beyond a few deviations (every variable but yaw): the
+/// runner applies the same map per value. The test flight's motors sit at
+/// 1500 with the normalisation's own mean and spread, so a small scale
+/// squashes a good share of its values.
+#[test]
+fn squashed_inputs_stream_exactly() {
+    let (_vm, d) = random_model(&valid(ModelConfig::default()), 6);
+    let mut meta = d.meta().clone();
+    meta.input_squash = Some(0.5);
+    let squashed = Diagnoser::from_parts(d.model().clone(), meta).unwrap();
+    check_diagnoser("squashed", &squashed, 6, 100);
+    // And it changes the answer: the squashing is really applied.
+    let w = flight(100, 7);
+    let a = d.infer(&w).unwrap().class_probs;
+    let b = squashed.infer(&w).unwrap().class_probs;
+    assert!(max_abs(&a, &b) > 1e-4, "{a:?} vs {b:?}");
 }
 
 #[test]

@@ -43,6 +43,8 @@ pub struct StreamingStdgcn {
     window: usize,
     mean: [f32; N],
     std: [f32; N],
+    /// See `ModelMeta::input_squash`.
+    squash: Option<f32>,
     yaw_relative: bool,
     zero_yaw_level: bool,
     /// Yaw of the last `window` samples: the window's first one is the offset.
@@ -100,6 +102,7 @@ impl StreamingStdgcn {
             window: cfg.window,
             mean: meta.norm_mean,
             std: meta.norm_std,
+            squash: meta.input_squash,
             yaw_relative: meta.yaw_relative,
             zero_yaw_level: !cfg.yaw_level,
             yaw_history: ColumnRing::new(cfg.window, 1),
@@ -217,11 +220,12 @@ impl StreamingStdgcn {
         } else {
             self.yaw_history.column(0)[0]
         };
-        let (mean, std) = (&self.mean, &self.std);
-        // Exactly the batch preprocessing, per value.
+        let (mean, std, squash) = (&self.mean, &self.std, self.squash);
+        // Exactly the batch preprocessing, per value (ModelMeta::preprocess
+        // and ModelMeta::squash).
         let normalise = |x: &Sample, k: usize| -> f32 {
             let shifted = if k == yaw { x[k] - yaw0 } else { x[k] };
-            (shifted - mean[k]) / std[k]
+            super::weights::squash(squash, k, (shifted - mean[k]) / std[k])
         };
         for k in 0..N {
             let z = normalise(sample, k);

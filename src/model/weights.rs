@@ -60,6 +60,15 @@ pub struct ModelMeta {
     pub norm_std: [f32; N_VARS],
     /// Yaw is taken relative to each window's first sample before normalising.
     pub yaw_relative: bool,
+    /// After normalising, every variable but yaw passes through
+    /// z ↦ c·asinh(z / c) with this c: linear within a few deviations,
+    /// logarithmic beyond, so a damaged motor output (tens of deviations
+    /// from its mean) cannot swamp the batch statistics and every other
+    /// signal in the batch. Yaw is left alone: the network sees it only
+    /// through differences, which must not depend on where the window starts.
+    /// `None` (files written before it existed): no squashing.
+    #[serde(default)]
+    pub input_squash: Option<f32>,
     /// [`AssociationGraph::to_text`] of the graph the model was trained with.
     pub graph_edges: String,
     pub config: ModelConfig,
@@ -85,10 +94,17 @@ impl ModelMeta {
             norm_mean,
             norm_std,
             yaw_relative: true,
+            input_squash: None,
             graph_edges: AssociationGraph::for_model(config.use_graph).to_text(),
             config,
             provenance,
         }
+    }
+
+    /// The input squashing of variable `k` (see [`Self::input_squash`]),
+    /// applied to its normalised value `z`.
+    pub fn squash(&self, k: usize, z: f32) -> f32 {
+        squash(self.input_squash, k, z)
     }
 
     /// Checks every field against what this build expects.
@@ -146,6 +162,15 @@ impl ModelMeta {
                 self.rate_hz.to_string(),
             );
         }
+        if let Some(c) = self.input_squash {
+            if !(c.is_finite() && c > 0.0) {
+                return mismatch(
+                    "input_squash",
+                    "a positive finite scale".into(),
+                    c.to_string(),
+                );
+            }
+        }
         if let Some(i) = self.norm_mean.iter().position(|m| !m.is_finite()) {
             return mismatch(
                 "norm_mean",
@@ -182,7 +207,8 @@ impl ModelMeta {
 
     /// The model input for raw windows: `[B, window, N]`, yaw relative to each
     /// window's first sample (if `yaw_relative`), then (x − mean)/std per
-    /// variable. Training and inference both go through here.
+    /// variable, then the squashing of `input_squash` if set. Training and
+    /// inference both go through here.
     pub fn preprocess(&self, windows: &[&[Sample]]) -> Result<Tensor, ModelError> {
         if windows.is_empty() {
             return Err(ModelError::EmptyBatch);
@@ -205,7 +231,7 @@ impl ModelMeta {
             for (tick, sample) in window.iter().enumerate() {
                 for (k, &x) in sample.iter().enumerate() {
                     let shifted = if k == yaw { x - yaw0 } else { x };
-                    let z = (shifted - self.norm_mean[k]) / self.norm_std[k];
+                    let z = self.squash(k, (shifted - self.norm_mean[k]) / self.norm_std[k]);
                     if !x.is_finite() || !z.is_finite() {
                         let value = if x.is_finite() { z } else { x };
                         return Err(ModelError::NonFinite {
@@ -224,6 +250,15 @@ impl ModelMeta {
             (windows.len(), self.window, N_VARS),
             &Device::Cpu,
         )?)
+    }
+}
+
+/// z ↦ c·asinh(z / c) for every variable but yaw, when `c` is set (see
+/// [`ModelMeta::input_squash`]); the batch and streaming paths share it.
+pub fn squash(c: Option<f32>, k: usize, z: f32) -> f32 {
+    match c {
+        Some(c) if k != Var::Yaw.index() => c * (z / c).asinh(),
+        _ => z,
     }
 }
 

@@ -1,5 +1,5 @@
 //! Figures as PNG: a flight's 16 variables, training curves, a confusion
-//! matrix and a diagnosis timeline.
+//! matrix, a reliability diagram and a diagnosis timeline.
 //!
 //! Every figure is drawn into an RGB buffer with DejaVu Sans (embedded, from
 //! the `dejavu` crate) and written as PNG, so plotting works on a machine
@@ -13,6 +13,7 @@ mod curves;
 mod flight;
 mod input;
 pub mod palette;
+mod reliability;
 mod scale;
 mod shading;
 mod span;
@@ -23,5 +24,6 @@ pub use cli::{run_cli, PlotArgs};
 pub use confusion::{confusion_size, plot_confusion};
 pub use curves::{plot_training_curves, EpochStats, CURVES_SIZE};
 pub use flight::{plot_flight, FLIGHT_SIZE};
+pub use reliability::{plot_reliability, RELIABILITY_SIZE};
 pub use span::ShadedSpan;
 pub use timeline::{plot_timeline, TimelineEntry, TIMELINE_SIZE};
