@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""PyTorch CPU reference of the uavdiag STDGCN for `cargo bench --bench inference`.
+"""PyTorch CPU reference of the uavdiag STDGCN for `cargo bench --bench inference`
+and (with --train) `cargo bench --bench train_step`.
 
 Builds the same network in PyTorch eager (nn.Conv2d with a (K, 1) kernel for
 every gated convolution, as the paper's Paddle/PyTorch code would) from a
@@ -17,6 +18,22 @@ OUT.json:   {"torch": version, "threads": int,
              "models": {name: {"wall_ms": [...], "cpu_ms": [...] (process CPU time),
                                "check": [{"start", "class_logits", "node_logits"}]}}}
 or {"skipped": reason} when torch cannot be imported (CI does not need it).
+
+    pytorch_reference.py --train INPUT.json
+
+Training steps of the same network in train mode (batch norm with batch
+statistics and running-stat updates), Adam, the joint loss of src/train.rs
+(class cross-entropy + w * the faulty-variable cross-entropy over the windows
+whose variable is known), driven over stdin/stdout so that the Rust side can
+interleave its rounds with PyTorch's.
+
+INPUT.json: {"weights": path (the initial weights), "learning_rate": float,
+             "var_loss_weight": float, "check_steps": int, "warmup": int,
+             "batches": [{"x": [B][T][N] normalised, "y": [B], "yv": [B], "mask": [B]}]}
+stdout, first line: {"torch", "threads", "losses": [loss of each check step]}
+                    (steps 0..max(check_steps, warmup) have run), or {"skipped": reason};
+then for each stdin line "FROM N": N steps FROM..FROM+N (batch = step mod
+len(batches)), answered by one line {"wall_ms", "cpu_ms", "minflt"} per step.
 
 Needs only torch (the safetensors file is parsed by hand).
 """
@@ -217,19 +234,84 @@ def run(torch, request):
     return out
 
 
+def train(torch, request):
+    """The --train protocol (see the module docstring)."""
+    import resource
+
+    F = torch.nn.functional
+    params, meta = read_safetensors(request["weights"], torch)
+    net = build(torch, params, meta).train()
+    opt = torch.optim.Adam(net.parameters(), lr=request["learning_rate"])
+    w = request["var_loss_weight"]
+    batches = [
+        (
+            torch.tensor(b["x"], dtype=torch.float32),
+            torch.tensor(b["y"], dtype=torch.int64),
+            torch.tensor(b["yv"], dtype=torch.int64),
+            torch.tensor(b["mask"], dtype=torch.float32),
+        )
+        for b in request["batches"]
+    ]
+
+    def step(s):
+        x, y, yv, mask = batches[s % len(batches)]
+        opt.zero_grad(set_to_none=True)
+        class_logits, node_logits = net(x)
+        loss = F.cross_entropy(class_logits, y)
+        known = float(mask.sum())
+        if known > 0 and w != 0:
+            logp = F.log_softmax(node_logits, dim=-1)
+            picked = logp.gather(1, yv[:, None]).squeeze(1)
+            loss = loss + w * (-(picked * mask).sum() / known)
+        loss.backward()
+        opt.step()
+        return float(loss.detach())
+
+    first = max(request["check_steps"], request["warmup"])
+    losses = [step(s) for s in range(first)][: request["check_steps"]]
+    print(
+        json.dumps({"torch": torch.__version__, "threads": torch.get_num_threads(), "losses": losses}),
+        flush=True,
+    )
+    for line in sys.stdin:
+        start, n = (int(v) for v in line.split())
+        out = {"wall_ms": [], "cpu_ms": [], "minflt": []}
+        for s in range(start, start + n):
+            f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+            c0, t0 = time.process_time_ns(), time.perf_counter_ns()
+            step(s)
+            out["wall_ms"].append((time.perf_counter_ns() - t0) / 1e6)
+            out["cpu_ms"].append((time.process_time_ns() - c0) / 1e6)
+            out["minflt"].append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+        print(json.dumps(out), flush=True)
+
+
+def import_torch():
+    try:
+        import torch
+    except ImportError:
+        return None
+    torch.set_num_threads(1)
+    torch.set_num_interop_threads(1)
+    return torch
+
+
 def main(argv):
+    if len(argv) == 3 and argv[1] == "--train":
+        with open(argv[2]) as f:
+            request = json.load(f)
+        torch = import_torch()
+        if torch is None:
+            print(json.dumps({"skipped": SKIP}), flush=True)
+        else:
+            train(torch, request)
+        return
     if len(argv) != 3:
         sys.exit(f"usage: {argv[0]} INPUT.json OUT.json")
     with open(argv[1]) as f:
         request = json.load(f)
-    try:
-        import torch
-    except ImportError:
-        result = {"skipped": SKIP}
-    else:
-        torch.set_num_threads(1)
-        torch.set_num_interop_threads(1)
-        result = run(torch, request)
+    torch = import_torch()
+    result = {"skipped": SKIP} if torch is None else run(torch, request)
     with open(argv[2], "w") as f:
         json.dump(result, f)
 

@@ -9,7 +9,7 @@
 //! faster on CPU than `candle_nn::Conv2d` with a (K, 1) kernel (see
 //! PERFORMANCE-NOTES).
 
-use candle_core::{bail, Result, Tensor};
+use candle_core::{bail, DType, Result, Tensor};
 use candle_nn::{Init, VarBuilder};
 
 use super::config::TemporalPadding;
@@ -21,10 +21,10 @@ pub struct GatedConv {
     pub(crate) weight: Tensor,
     /// `[2·C_out]`: b1 then b2.
     pub(crate) bias: Tensor,
-    c_in: usize,
-    c_out: usize,
-    kernel: usize,
-    padding: TemporalPadding,
+    pub(crate) c_in: usize,
+    pub(crate) c_out: usize,
+    pub(crate) kernel: usize,
+    pub(crate) padding: TemporalPadding,
 }
 
 impl GatedConv {
@@ -141,11 +141,19 @@ impl GatedConv {
         let gate = pre.narrow(1, self.c_out, self.c_out)?;
         value * candle_nn::ops::sigmoid(&gate)?
     }
-}
 
-impl candle_nn::Module for GatedConv {
-    /// `[B, C_in, T, N]` → `[B, C_out, T', N]`, T' = T (same) or T − K + 1 (valid).
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+    /// Zeros before the window's first column: (K − 1)/2 (same) or 0 (valid).
+    fn pad_before(&self) -> usize {
+        match self.padding {
+            TemporalPadding::Same => (self.kernel - 1) / 2,
+            TemporalPadding::Valid => 0,
+        }
+    }
+
+    /// The same layer composed of candle ops (im2col of the whole batch,
+    /// broadcast matmul, GLU), each with candle's backward: the reference
+    /// the fused op is tested against.
+    pub(crate) fn forward_unfused(&self, x: &Tensor) -> Result<Tensor> {
         let (b, _, t, n) = x.dims4()?;
         let cols = self.im2col(x)?;
         let pre = self
@@ -154,6 +162,40 @@ impl candle_nn::Module for GatedConv {
             .broadcast_add(&self.bias.reshape((2 * self.c_out, 1))?)?;
         let t_out = t - self.shrink();
         self.glu(&pre)?.reshape((b, self.c_out, t_out, n))
+    }
+}
+
+impl candle_nn::Module for GatedConv {
+    /// `[B, C_in, T, N]` → `[B, C_out, T', N]`, T' = T (same) or T − K + 1 (valid).
+    /// One fused op on the CPU (see `fused_gated_conv`), the candle
+    /// composition elsewhere.
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let (_, c, t, _) = x.dims4()?;
+        if c != self.c_in {
+            bail!(
+                "gated convolution expects {} input channels, got {c} (input {:?})",
+                self.c_in,
+                x.dims()
+            );
+        }
+        if t < self.kernel && self.padding == TemporalPadding::Valid {
+            bail!(
+                "valid gated convolution with kernel {} needs at least {} time steps, got {t}",
+                self.kernel,
+                self.kernel
+            );
+        }
+        if !x.device().is_cpu() || x.dtype() != DType::F32 {
+            return self.forward_unfused(x);
+        }
+        let x = x.contiguous()?;
+        super::fused_gated_conv::gated_conv(
+            &x,
+            &self.weight,
+            &self.bias,
+            self.pad_before(),
+            t - self.shrink(),
+        )
     }
 }
 

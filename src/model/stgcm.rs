@@ -3,9 +3,10 @@
 //! then batch normalisation (the module's last layer in Table 3):
 //! y = BN(G2(GC(G1(x))) + R(x)).
 
-use candle_core::{bail, Result, Tensor};
+use candle_core::{bail, DType, Result, Tensor, Var};
 use candle_nn::{BatchNorm, BatchNormConfig, Init, ModuleT, VarBuilder};
 
+use super::fused_batch_norm;
 use super::gated_conv::GatedConv;
 use super::graph_conv::GraphConv;
 use super::Tap;
@@ -125,17 +126,44 @@ impl Stgcm {
         }
     }
 
-    /// Training: candle's batch norm (batch statistics, running-stat
-    /// update, differentiable). Eval: the same affine map with the running
-    /// statistics, as one per-channel scale and shift (two passes, not four).
+    /// Training: batch statistics, running-stat update, differentiable (the
+    /// fused op on the CPU, candle's `forward_train` elsewhere). Eval: the
+    /// same affine map with the running statistics, as one per-channel scale
+    /// and shift (two passes, not four).
     pub(crate) fn batch_norm(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         if train {
-            return self.bn.forward_train(x);
+            if !x.device().is_cpu() || x.dtype() != DType::F32 {
+                return self.bn.forward_train(x);
+            }
+            return self.batch_norm_train(x);
         }
         let (scale, shift) = self.bn_scale_shift()?;
         let c = scale.dim(0)?;
         x.broadcast_mul(&scale.reshape((1, c, 1, 1))?)?
             .broadcast_add(&shift.reshape((1, c, 1, 1))?)
+    }
+
+    /// Training batch norm as candle's `forward_train` computes it, with
+    /// the fused op: normalise with the batch statistics, then move the
+    /// running averages by `momentum` (the variance unbiased, n/(n − 1)).
+    fn batch_norm_train(&self, x: &Tensor) -> Result<Tensor> {
+        let (gamma, beta) = self.bn.weight_and_bias().ok_or_else(|| {
+            candle_core::Error::Msg("batch norm without affine parameters".into())
+        })?;
+        let (y, stats) = fused_batch_norm::batch_norm_train(x, gamma, beta, self.bn.eps())?;
+        let n = stats.count as f64;
+        let m = self.bn.momentum();
+        let c = stats.mean.len();
+        let dev = x.device();
+        let mean = Tensor::from_vec(stats.mean, c, dev)?;
+        let var = Tensor::from_vec(stats.var, c, dev)?;
+        let running_mean = ((self.bn.running_mean() * (1.0 - m))? + (mean * m)?)?;
+        let running_var = ((self.bn.running_var() * (1.0 - m))? + (var * (m * n / (n - 1.0)))?)?;
+        // The running statistics are candle `Var`s: this writes through to
+        // the ones the batch norm (and the VarMap) holds.
+        Var::from_tensor(self.bn.running_mean())?.set(&running_mean)?;
+        Var::from_tensor(self.bn.running_var())?.set(&running_var)?;
+        Ok(y)
     }
 
     /// Eval batch norm as y = x·scale + shift per channel:
@@ -280,6 +308,50 @@ mod tests {
             .to_scalar::<f32>()
             .unwrap();
         assert!(d < 1e-5, "{d}");
+    }
+
+    /// The fused training batch norm gives candle's output and moves the
+    /// running statistics as candle's `forward_train` does.
+    #[test]
+    fn training_batch_norm_is_candles() {
+        let (vm, s) = block(2, 6, TemporalPadding::Same);
+        let dev = Device::Cpu;
+        let x = Tensor::randn(0f32, 2., (3, 6, 7, 4), &dev)
+            .unwrap()
+            .affine(1.5, 0.7)
+            .unwrap();
+        let stats = |name: &str| vm.data().lock().unwrap()[name].as_tensor().copy().unwrap();
+        let start = [stats("bn.running_mean"), stats("bn.running_var")];
+        let ours = s.batch_norm(&x, true).unwrap();
+        let after_ours = [stats("bn.running_mean"), stats("bn.running_var")];
+        {
+            let data = vm.data().lock().unwrap();
+            data["bn.running_mean"].set(&start[0]).unwrap();
+            data["bn.running_var"].set(&start[1]).unwrap();
+        }
+        let candle = s.bn.forward_train(&x).unwrap();
+        let after_candle = [stats("bn.running_mean"), stats("bn.running_var")];
+        let diff = |a: &Tensor, b: &Tensor| {
+            (a - b)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+        };
+        assert!(diff(&ours, &candle) < 1e-5);
+        for i in 0..2 {
+            assert!(
+                diff(&after_ours[i], &start[i]) > 1e-3,
+                "statistic {i} did not move"
+            );
+            assert!(
+                diff(&after_ours[i], &after_candle[i]) < 1e-6,
+                "statistic {i}"
+            );
+        }
     }
 
     #[test]
