@@ -23,6 +23,7 @@ pub mod telemetry;
 pub mod vehicle;
 
 // Training and evaluation.
+pub mod baseline;
 pub mod breakdown;
 pub mod dataset;
 pub mod flights;

@@ -99,12 +99,25 @@ impl Confusion {
     }
 
     pub fn macro_f1(&self) -> f64 {
+        self.macro_mean(|m| m.f1)
+    }
+
+    pub fn macro_precision(&self) -> f64 {
+        self.macro_mean(|m| m.precision)
+    }
+
+    pub fn macro_recall(&self) -> f64 {
+        self.macro_mean(|m| m.recall)
+    }
+
+    /// Mean of a per-class figure over the classes present in the labels.
+    fn macro_mean(&self, f: impl Fn(&ClassMetrics) -> f64) -> f64 {
         let pc = self.per_class();
         let present: Vec<_> = pc.iter().filter(|m| m.support > 0).collect();
         if present.is_empty() {
             return 0.0;
         }
-        present.iter().map(|m| m.f1).sum::<f64>() / present.len() as f64
+        present.iter().map(|m| f(m)).sum::<f64>() / present.len() as f64
     }
 
     /// The matrix and per-class table as text.
@@ -186,6 +199,9 @@ mod tests {
         assert!((pc[Healthy.index()].f1 - 0.8).abs() < 1e-12);
         assert_eq!(c.var_accuracy(), 0.5);
         assert_eq!(c.healthy_alarms, 1);
+        // Precision: healthy 1, bias 2/3; recall: healthy 2/3, bias 1.
+        assert!((c.macro_precision() - 5.0 / 6.0).abs() < 1e-12);
+        assert!((c.macro_recall() - 5.0 / 6.0).abs() < 1e-12);
         assert!((c.healthy_max_fault_prob - 0.95).abs() < 1e-6);
         assert!(c.to_text().contains("accuracy 0.8000 over 5 windows"));
     }

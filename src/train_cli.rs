@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
+use crate::baseline::cpu_time;
 use crate::dataset::{self, Dataset, DatasetConfig, Example, Protocol};
 use crate::flights::{self, SimBatch};
 use crate::metrics::Confusion;
@@ -84,7 +85,7 @@ impl FlightSource {
         Ok(out)
     }
 
-    fn describe(&self) -> String {
+    pub(crate) fn describe(&self) -> String {
         let mut d = Vec::new();
         if let Some(dir) = &self.data {
             d.push(format!("flights from {}", dir.display()));
@@ -135,7 +136,7 @@ pub struct DatasetArgs {
 }
 
 impl DatasetArgs {
-    fn config(&self) -> DatasetConfig {
+    pub(crate) fn config(&self) -> DatasetConfig {
         let mut c = DatasetConfig::for_protocol(self.protocol);
         if let Some(s) = self.stride {
             c.stride = s;
@@ -382,6 +383,8 @@ pub struct EvalArgs {
     /// model: the model's file stem is appended to this name).
     #[arg(long)]
     pub png: Option<PathBuf>,
+    #[command(flatten)]
+    pub baseline: crate::baseline::cli::BaselineArgs,
 }
 
 pub fn run_eval(args: EvalArgs) -> Result<()> {
@@ -399,11 +402,21 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         }
         models.push((path, diag));
     }
+    let baseline = args
+        .baseline
+        .baseline
+        .then(|| {
+            crate::baseline::cli::fit_for_eval(&args.baseline, &args.source, &args.dataset.config())
+        })
+        .transpose()?;
     let flights = args.source.load(true)?;
     let ds = Dataset::build(&flights, &args.dataset.config())?;
     let mut results = Vec::with_capacity(models.len());
+    let mut cpu_ms = Vec::with_capacity(models.len() + 1);
     for (path, diag) in &models {
-        let conf = train::evaluate(diag, &ds, &ds.examples, args.alarm_threshold)?;
+        let (conf, cpu) =
+            cpu_time::measure(|| train::evaluate(diag, &ds, &ds.examples, args.alarm_threshold))?;
+        cpu_ms.push(per_window_ms(cpu, ds.len()));
         println!(
             "{} — {}\n{}",
             path.display(),
@@ -424,21 +437,43 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         }
         results.push(conf);
     }
-    if models.len() > 1 {
-        let names: Vec<String> = models
-            .iter()
-            .map(|(p, _)| p.display().to_string())
-            .collect();
-        println!("{}", comparison_table(&names, &results));
+    let mut names: Vec<String> = models
+        .iter()
+        .map(|(p, _)| p.display().to_string())
+        .collect();
+    let mut baseline_json = serde_json::Value::Null;
+    if let Some(b) = &baseline {
+        let (conf, cpu) =
+            cpu_time::measure(|| b.evaluate(&ds, &ds.examples, args.alarm_threshold))?;
+        println!(
+            "{BASELINE_NAME} — {}\n{}",
+            args.source.describe(),
+            conf.to_text()
+        );
+        cpu_ms.push(per_window_ms(cpu, ds.len()));
+        baseline_json = serde_json::json!({
+            "model": BASELINE_NAME,
+            "fit_seconds": b.fit_seconds,
+            "cpu_ms_per_window": cpu_ms.last(),
+            "metrics": summary(&conf),
+            "faulty_windows": conf.faulty.to_json(ds.window),
+        });
+        names.push(BASELINE_NAME.to_string());
+        results.push(conf);
+    }
+    if names.len() > 1 {
+        println!("{}", comparison_table(&names, &results, &cpu_ms));
     }
     if let Some(p) = &args.json {
         let per_model: Vec<serde_json::Value> = models
             .iter()
             .zip(&results)
-            .map(|((path, diag), conf)| {
+            .zip(&cpu_ms)
+            .map(|(((path, diag), conf), cpu)| {
                 serde_json::json!({
                     "model": path.display().to_string(),
                     "padding": diag.meta().config.temporal_padding,
+                    "cpu_ms_per_window": cpu,
                     "metrics": summary(conf),
                     "faulty_windows": conf.faulty.to_json(ds.window),
                 })
@@ -449,6 +484,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
             "protocol": args.dataset.protocol,
             "alarm_threshold": args.alarm_threshold,
             "models": per_model,
+            "baseline": baseline_json,
         });
         std::fs::write(p, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", p.display()))?;
@@ -469,27 +505,44 @@ fn png_for(png: &Path, model: &Path) -> PathBuf {
     png.with_file_name(format!("{stem}-{tag}.png"))
 }
 
-/// One line per model, on the same windows.
-pub fn comparison_table(names: &[String], results: &[Confusion]) -> String {
+/// The comparison table's name for the feature baseline.
+pub const BASELINE_NAME: &str = "baseline (GBT on window features)";
+
+/// Process CPU milliseconds per window.
+fn per_window_ms(cpu_seconds: f64, windows: usize) -> f64 {
+    1e3 * cpu_seconds / windows.max(1) as f64
+}
+
+/// One line per model, on the same windows; `cpu_ms` is each one's process
+/// CPU per window scored (features included for the baseline).
+pub fn comparison_table(names: &[String], results: &[Confusion], cpu_ms: &[f64]) -> String {
     let width = names.iter().map(|n| n.len()).max().unwrap_or(5).max(5);
     let mut s = format!(
-        "comparison on the same {} windows\n{:<width$} {:>9} {:>9} {:>10} {:>15}\n",
+        "comparison on the same {} windows\n{:<width$} {:>9} {:>9} {:>9} {:>9} {:>10} {:>15} {:>11}\n",
         results.first().map_or(0, |c| c.total()),
         "model",
         "accuracy",
+        "macro P",
+        "macro R",
         "macro F1",
         "variable",
-        "healthy alarms"
+        "healthy alarms",
+        "CPU ms/win"
     );
-    for (name, c) in names.iter().zip(results) {
+    for (i, (name, c)) in names.iter().zip(results).enumerate() {
         let var = if c.var_total > 0 {
             format!("{:.4}", c.var_accuracy())
         } else {
             "-".to_string()
         };
+        let cpu = cpu_ms
+            .get(i)
+            .map_or("-".to_string(), |ms| format!("{ms:.3}"));
         s.push_str(&format!(
-            "{name:<width$} {:>9.4} {:>9.4} {var:>10} {:>15}\n",
+            "{name:<width$} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {var:>10} {:>15} {cpu:>11}\n",
             c.accuracy(),
+            c.macro_precision(),
+            c.macro_recall(),
             c.macro_f1(),
             c.healthy_alarms
         ));
@@ -502,6 +555,8 @@ pub fn summary(c: &Confusion) -> serde_json::Value {
     serde_json::json!({
         "windows": c.total(),
         "accuracy": c.accuracy(),
+        "macro_precision": c.macro_precision(),
+        "macro_recall": c.macro_recall(),
         "macro_f1": c.macro_f1(),
         "per_class": c.per_class(),
         "faulty_variable_accuracy": c.var_accuracy(),
@@ -580,14 +635,23 @@ mod tests {
             "same.safetensors".to_string(),
             "valid.safetensors".to_string(),
         ];
-        let t = comparison_table(&names, &[a, b]);
+        let t = comparison_table(&names, &[a, b], &[0.5, 1.25]);
         let lines: Vec<&str> = t.lines().collect();
         assert!(lines[0].contains("same 2 windows"), "{t}");
         assert!(lines[2].starts_with("same.safetensors") && lines[2].contains("1.0000"));
         let last: Vec<&str> = lines[3].split_whitespace().collect();
         assert_eq!(
             last,
-            ["valid.safetensors", "0.0000", "0.0000", "0.0000", "1"]
+            [
+                "valid.safetensors",
+                "0.0000",
+                "0.0000",
+                "0.0000",
+                "0.0000",
+                "0.0000",
+                "1",
+                "1.250"
+            ]
         );
     }
 
