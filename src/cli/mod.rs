@@ -1,5 +1,6 @@
 //! The subcommands of `uavdiag`: one file each, arguments and body. Only
 //! `main.rs` uses this module; nothing in the library below depends on it.
+pub mod baseline;
 pub mod demo;
 pub mod diagnose;
 pub mod graph;

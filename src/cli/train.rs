@@ -12,7 +12,9 @@ use crate::cli::inspect::ImportArgs;
 use crate::model::{self, ModelConfig, Provenance, TemporalPadding};
 use crate::series::FlightSeries;
 use crate::sim::Profile;
+use crate::training::baseline::cpu_time;
 use crate::training::dataset::{self, Dataset, DatasetConfig, Example, Protocol};
+use crate::training::epoch_data::EpochData;
 use crate::training::flights::{self, SimBatch};
 use crate::training::metrics::Confusion;
 use crate::training::train::{self, TrainConfig};
@@ -48,6 +50,11 @@ impl FlightSource {
         self.import.config().resample.rate_hz
     }
 
+    /// The profiles flown, parsed.
+    pub fn profiles(&self) -> Result<Vec<Profile>> {
+        self.profiles.iter().map(|p| parse_profile(p)).collect()
+    }
+
     pub fn load(&self, progress: bool) -> Result<Vec<FlightSeries>> {
         let mut out = Vec::new();
         if let Some(dir) = &self.data {
@@ -61,11 +68,7 @@ impl FlightSource {
                 out.push(crate::logs::series_csv::read_csv(&p)?);
             }
         } else if self.flights > 0 {
-            let profiles = self
-                .profiles
-                .iter()
-                .map(|p| parse_profile(p))
-                .collect::<Result<Vec<_>>>()?;
+            let profiles = self.profiles()?;
             let batch = SimBatch {
                 seeds: self.seed..self.seed + self.flights,
                 duration_s: self.duration,
@@ -84,7 +87,7 @@ impl FlightSource {
         Ok(out)
     }
 
-    fn describe(&self) -> String {
+    pub(crate) fn describe(&self) -> String {
         let mut d = Vec::new();
         if let Some(dir) = &self.data {
             d.push(format!("flights from {}", dir.display()));
@@ -135,7 +138,7 @@ pub struct DatasetArgs {
 }
 
 impl DatasetArgs {
-    fn config(&self) -> DatasetConfig {
+    pub(crate) fn config(&self) -> DatasetConfig {
         let mut c = DatasetConfig::for_protocol(self.protocol);
         if let Some(s) = self.stride {
             c.stride = s;
@@ -231,6 +234,53 @@ pub struct TrainArgs {
     /// a temporary folder removed at the end.
     #[arg(long)]
     pub checkpoints: Option<PathBuf>,
+    /// New simulated flights every epoch (0: train on the fixed flights
+    /// only). The fixed flights (`--flights`/`--log`/`--data`) are split
+    /// into training and validation as without it; every epoch then flies
+    /// this many flights it has never flown, and faults them and the fixed
+    /// training flights afresh.
+    #[arg(long, default_value_t = 0)]
+    pub epoch_flights: u64,
+    /// First seed of the per-epoch flights: epoch e flies
+    /// SEED + (e − 1)·epoch-flights onwards. Keep it away from the seeds you
+    /// evaluate on.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub epoch_seed: u64,
+    /// Healthy windows kept per window of the rarest fault class, with
+    /// --epoch-flights (the fault classes are balanced to the rarest).
+    #[arg(long, default_value_t = 1.5)]
+    pub healthy_ratio: f64,
+    /// Learning-rate warm-up (steps), then cosine decay to
+    /// lr · --min-lr-ratio (0 and 0: a constant learning rate).
+    #[arg(long, default_value_t = 0)]
+    pub warmup: usize,
+    #[arg(long, default_value_t = 0.0)]
+    pub min_lr_ratio: f64,
+    /// Clip the gradient's global norm (0: off).
+    #[arg(long, default_value_t = 0.0)]
+    pub clip: f64,
+    /// Add the per-node class head and train it with this weight (0: no
+    /// such head).
+    #[arg(long, default_value_t = 0.0)]
+    pub node_loss: f64,
+    /// Put the difference orders on one scale (measured on healthy
+    /// windows, folded into the weights when saved).
+    #[arg(long)]
+    pub scale_orders: bool,
+    /// Fit softmax temperatures on the validation flights and fold them
+    /// into the model.
+    #[arg(long)]
+    pub calibrate: bool,
+    /// Squash normalised inputs beyond about C deviations (c·asinh(z/c);
+    /// every variable but yaw), so that a damaged signal cannot swamp the
+    /// batch statistics. Stored in the model; the daemon applies it too.
+    #[arg(long, value_name = "C")]
+    pub squash: Option<f32>,
+    /// After training, re-estimate batch-norm statistics with the final
+    /// weights over this many training batches (0: off). With --init and
+    /// --epochs 0 this post-processes a saved model (with --calibrate).
+    #[arg(long, default_value_t = 0)]
+    pub bn_refresh: usize,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -247,11 +297,15 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
     let flights = args.source.load(!args.quiet)?;
     let ds_cfg = args.dataset.config();
     let ds = Dataset::build(&flights, &ds_cfg)?;
+    let (train_flights, val_flights) =
+        dataset::split_flights(flights.len(), args.val_fraction, args.train_seed);
     let (train_ex, val_ex) = if args.random_split {
         ds.random_window_split(args.val_fraction, args.train_seed)
     } else {
-        let (tr, va) = dataset::split_flights(flights.len(), args.val_fraction, args.train_seed);
-        (ds.subset_flights(&tr), ds.subset_flights(&va))
+        (
+            ds.subset_flights(&train_flights),
+            ds.subset_flights(&val_flights),
+        )
     };
     tracing::info!(
         "{} flights → {} training and {} validation windows",
@@ -272,6 +326,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
                 PaddingArg::Same => TemporalPadding::Same,
                 PaddingArg::Valid => TemporalPadding::Valid,
             },
+            node_classes: args.node_loss > 0.0,
             ..ModelConfig::default()
         },
     };
@@ -283,6 +338,14 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         patience: args.patience,
         seed: args.train_seed,
         progress: !args.quiet,
+        warmup_steps: args.warmup,
+        min_lr_ratio: args.min_lr_ratio,
+        clip_norm: args.clip,
+        node_loss_weight: args.node_loss,
+        scale_orders: args.scale_orders,
+        calibrate: args.calibrate,
+        input_squash: args.squash,
+        bn_refresh_batches: args.bn_refresh,
         ..TrainConfig::default()
     };
     let out_dir = args
@@ -310,9 +373,35 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         date: today(),
         metrics: serde_json::Value::Null,
     };
-    let mut trained = train::train(
+    let fixed_train: Vec<FlightSeries> =
+        train_flights.iter().map(|&i| flights[i].clone()).collect();
+    let epoch_data = EpochData {
+        flights: args.epoch_flights,
+        first_seed: args.epoch_seed,
+        duration_s: args.source.duration,
+        profiles: args.source.profiles()?,
+        rate_hz: args.source.rate(),
+        dataset: ds_cfg.clone(),
+        healthy_ratio: args.healthy_ratio,
+    };
+    let windows = if args.epoch_flights > 0 {
+        anyhow::ensure!(
+            !args.random_split,
+            "--epoch-flights trains on new flights every epoch; --random-split does not apply"
+        );
+        train::TrainWindows::Fresh {
+            data: &epoch_data,
+            fixed: &fixed_train,
+        }
+    } else {
+        train::TrainWindows::Fixed {
+            ds: &ds,
+            examples: &train_ex,
+        }
+    };
+    let mut trained = train::train_windows(
+        windows,
         &ds,
-        &train_ex,
         &val_ex,
         &model_cfg,
         &cfg,
@@ -332,6 +421,8 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         "best_epoch": trained.best_epoch,
         "epochs_run": trained.history.len(),
         "train_seconds": trained.seconds,
+        "windows_seen": trained.windows_seen,
+        "temperatures": trained.temperatures,
         "total_seconds": started.elapsed().as_secs_f64(),
     });
     trained.save(&args.out)?;
@@ -347,7 +438,9 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
             val_acc: h.val_acc as f32,
         })
         .collect();
-    crate::plot::plot_training_curves(&history, &curves)?;
+    if !history.is_empty() {
+        crate::plot::plot_training_curves(&history, &curves)?;
+    }
     if args.checkpoints.is_none() {
         let _ = std::fs::remove_dir_all(&ckpt);
     }
@@ -382,6 +475,12 @@ pub struct EvalArgs {
     /// model: the model's file stem is appended to this name).
     #[arg(long)]
     pub png: Option<PathBuf>,
+    /// Draw the class head's reliability diagram here (accuracy against
+    /// confidence; one file per model as with --png).
+    #[arg(long)]
+    pub reliability_png: Option<PathBuf>,
+    #[command(flatten)]
+    pub baseline: crate::cli::baseline::BaselineArgs,
 }
 
 pub fn run_eval(args: EvalArgs) -> Result<()> {
@@ -399,11 +498,21 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         }
         models.push((path, diag));
     }
+    let baseline = args
+        .baseline
+        .baseline
+        .then(|| {
+            crate::cli::baseline::fit_for_eval(&args.baseline, &args.source, &args.dataset.config())
+        })
+        .transpose()?;
     let flights = args.source.load(true)?;
     let ds = Dataset::build(&flights, &args.dataset.config())?;
     let mut results = Vec::with_capacity(models.len());
+    let mut cpu_ms = Vec::with_capacity(models.len() + 1);
     for (path, diag) in &models {
-        let conf = train::evaluate(diag, &ds, &ds.examples, args.alarm_threshold)?;
+        let (conf, cpu) =
+            cpu_time::measure(|| train::evaluate(diag, &ds, &ds.examples, args.alarm_threshold))?;
+        cpu_ms.push(per_window_ms(cpu, ds.len()));
         println!(
             "{} — {}\n{}",
             path.display(),
@@ -412,6 +521,21 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         );
         if !conf.faulty.is_empty() {
             println!("{}", conf.faulty.to_text(ds.window));
+        }
+        println!("{}", conf.reliability.to_text());
+        if let Some(p) = &args.reliability_png {
+            let p = if models.len() > 1 {
+                png_for(p, path)
+            } else {
+                p.clone()
+            };
+            crate::plot::plot_reliability(
+                &conf.reliability.points(),
+                crate::training::calibration::BINS,
+                conf.reliability.ece(),
+                &path.display().to_string(),
+                &p,
+            )?;
         }
         if let Some(p) = &args.png {
             let p = if models.len() > 1 {
@@ -424,21 +548,43 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         }
         results.push(conf);
     }
-    if models.len() > 1 {
-        let names: Vec<String> = models
-            .iter()
-            .map(|(p, _)| p.display().to_string())
-            .collect();
-        println!("{}", comparison_table(&names, &results));
+    let mut names: Vec<String> = models
+        .iter()
+        .map(|(p, _)| p.display().to_string())
+        .collect();
+    let mut baseline_json = serde_json::Value::Null;
+    if let Some(b) = &baseline {
+        let (conf, cpu) =
+            cpu_time::measure(|| b.evaluate(&ds, &ds.examples, args.alarm_threshold))?;
+        println!(
+            "{BASELINE_NAME} — {}\n{}",
+            args.source.describe(),
+            conf.to_text()
+        );
+        cpu_ms.push(per_window_ms(cpu, ds.len()));
+        baseline_json = serde_json::json!({
+            "model": BASELINE_NAME,
+            "fit_seconds": b.fit_seconds,
+            "cpu_ms_per_window": cpu_ms.last(),
+            "metrics": summary(&conf),
+            "faulty_windows": conf.faulty.to_json(ds.window),
+        });
+        names.push(BASELINE_NAME.to_string());
+        results.push(conf);
+    }
+    if names.len() > 1 {
+        println!("{}", comparison_table(&names, &results, &cpu_ms));
     }
     if let Some(p) = &args.json {
         let per_model: Vec<serde_json::Value> = models
             .iter()
             .zip(&results)
-            .map(|((path, diag), conf)| {
+            .zip(&cpu_ms)
+            .map(|(((path, diag), conf), cpu)| {
                 serde_json::json!({
                     "model": path.display().to_string(),
                     "padding": diag.meta().config.temporal_padding,
+                    "cpu_ms_per_window": cpu,
                     "metrics": summary(conf),
                     "faulty_windows": conf.faulty.to_json(ds.window),
                 })
@@ -449,6 +595,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
             "protocol": args.dataset.protocol,
             "alarm_threshold": args.alarm_threshold,
             "models": per_model,
+            "baseline": baseline_json,
         });
         std::fs::write(p, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", p.display()))?;
@@ -469,27 +616,44 @@ fn png_for(png: &Path, model: &Path) -> PathBuf {
     png.with_file_name(format!("{stem}-{tag}.png"))
 }
 
-/// One line per model, on the same windows.
-pub fn comparison_table(names: &[String], results: &[Confusion]) -> String {
+/// The comparison table's name for the feature baseline.
+pub const BASELINE_NAME: &str = "baseline (GBT on window features)";
+
+/// Process CPU milliseconds per window.
+fn per_window_ms(cpu_seconds: f64, windows: usize) -> f64 {
+    1e3 * cpu_seconds / windows.max(1) as f64
+}
+
+/// One line per model, on the same windows; `cpu_ms` is each one's process
+/// CPU per window scored (features included for the baseline).
+pub fn comparison_table(names: &[String], results: &[Confusion], cpu_ms: &[f64]) -> String {
     let width = names.iter().map(|n| n.len()).max().unwrap_or(5).max(5);
     let mut s = format!(
-        "comparison on the same {} windows\n{:<width$} {:>9} {:>9} {:>10} {:>15}\n",
+        "comparison on the same {} windows\n{:<width$} {:>9} {:>9} {:>9} {:>9} {:>10} {:>15} {:>11}\n",
         results.first().map_or(0, |c| c.total()),
         "model",
         "accuracy",
+        "macro P",
+        "macro R",
         "macro F1",
         "variable",
-        "healthy alarms"
+        "healthy alarms",
+        "CPU ms/win"
     );
-    for (name, c) in names.iter().zip(results) {
+    for (i, (name, c)) in names.iter().zip(results).enumerate() {
         let var = if c.var_total > 0 {
             format!("{:.4}", c.var_accuracy())
         } else {
             "-".to_string()
         };
+        let cpu = cpu_ms
+            .get(i)
+            .map_or("-".to_string(), |ms| format!("{ms:.3}"));
         s.push_str(&format!(
-            "{name:<width$} {:>9.4} {:>9.4} {var:>10} {:>15}\n",
+            "{name:<width$} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {var:>10} {:>15} {cpu:>11}\n",
             c.accuracy(),
+            c.macro_precision(),
+            c.macro_recall(),
             c.macro_f1(),
             c.healthy_alarms
         ));
@@ -502,6 +666,8 @@ pub fn summary(c: &Confusion) -> serde_json::Value {
     serde_json::json!({
         "windows": c.total(),
         "accuracy": c.accuracy(),
+        "macro_precision": c.macro_precision(),
+        "macro_recall": c.macro_recall(),
         "macro_f1": c.macro_f1(),
         "per_class": c.per_class(),
         "faulty_variable_accuracy": c.var_accuracy(),
@@ -509,6 +675,10 @@ pub fn summary(c: &Confusion) -> serde_json::Value {
         "healthy_alarms": c.healthy_alarms,
         "healthy_max_fault_prob": c.healthy_max_fault_prob,
         "confusion": c.matrix,
+        "expected_calibration_error": c.reliability.ece(),
+        "visible_accuracy": c.visible_accuracy(),
+        "blind_spot_windows": c.blind_windows,
+        "reliability": c.reliability.points(),
     })
 }
 
@@ -580,14 +750,23 @@ mod tests {
             "same.safetensors".to_string(),
             "valid.safetensors".to_string(),
         ];
-        let t = comparison_table(&names, &[a, b]);
+        let t = comparison_table(&names, &[a, b], &[0.5, 1.25]);
         let lines: Vec<&str> = t.lines().collect();
         assert!(lines[0].contains("same 2 windows"), "{t}");
         assert!(lines[2].starts_with("same.safetensors") && lines[2].contains("1.0000"));
         let last: Vec<&str> = lines[3].split_whitespace().collect();
         assert_eq!(
             last,
-            ["valid.safetensors", "0.0000", "0.0000", "0.0000", "1"]
+            [
+                "valid.safetensors",
+                "0.0000",
+                "0.0000",
+                "0.0000",
+                "0.0000",
+                "0.0000",
+                "1",
+                "1.250"
+            ]
         );
     }
 

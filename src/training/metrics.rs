@@ -6,6 +6,7 @@ use serde::Serialize;
 
 use crate::classes::{FaultClass, N_CLASSES};
 use crate::training::breakdown::{ratio, FaultBreakdown};
+use crate::training::calibration::Reliability;
 use crate::variables::Var;
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -34,6 +35,13 @@ pub struct Confusion {
     /// Faulty windows by variable, class and coverage (filled by the caller
     /// that knows the coverage, e.g. `train::evaluate`).
     pub faulty: FaultBreakdown,
+    /// Accuracy by confidence of the class head (filled by the caller that
+    /// has the probabilities, e.g. `train::evaluate`).
+    pub reliability: Reliability,
+    /// Faulty windows in a blind spot (see [`crate::training::blind_spots`]), and how
+    /// many of them were classed right anyway.
+    pub blind_windows: u64,
+    pub blind_correct: u64,
 }
 
 impl Confusion {
@@ -68,6 +76,15 @@ impl Confusion {
         ratio(correct, self.total())
     }
 
+    /// Accuracy over the windows a model can see (blind spots left out).
+    pub fn visible_accuracy(&self) -> f64 {
+        let correct: u64 = (0..N_CLASSES).map(|i| self.matrix[i][i]).sum();
+        ratio(
+            correct - self.blind_correct,
+            self.total() - self.blind_windows,
+        )
+    }
+
     pub fn var_accuracy(&self) -> f64 {
         ratio(self.var_correct, self.var_total)
     }
@@ -99,12 +116,25 @@ impl Confusion {
     }
 
     pub fn macro_f1(&self) -> f64 {
+        self.macro_mean(|m| m.f1)
+    }
+
+    pub fn macro_precision(&self) -> f64 {
+        self.macro_mean(|m| m.precision)
+    }
+
+    pub fn macro_recall(&self) -> f64 {
+        self.macro_mean(|m| m.recall)
+    }
+
+    /// Mean of a per-class figure over the classes present in the labels.
+    fn macro_mean(&self, f: impl Fn(&ClassMetrics) -> f64) -> f64 {
         let pc = self.per_class();
         let present: Vec<_> = pc.iter().filter(|m| m.support > 0).collect();
         if present.is_empty() {
             return 0.0;
         }
-        present.iter().map(|m| m.f1).sum::<f64>() / present.len() as f64
+        present.iter().map(|m| f(m)).sum::<f64>() / present.len() as f64
     }
 
     /// The matrix and per-class table as text.
@@ -139,6 +169,15 @@ impl Confusion {
             self.total(),
             self.macro_f1()
         ));
+        if self.blind_windows > 0 {
+            s.push_str(&format!(
+                "accuracy {:.4} over the {} windows a model can see ({} in blind spots, {} of them right)\n",
+                self.visible_accuracy(),
+                self.total() - self.blind_windows,
+                self.blind_windows,
+                self.blind_correct
+            ));
+        }
         if self.var_total > 0 {
             s.push_str(&format!(
                 "faulty-variable accuracy {:.4} over {} faulty windows\n",
@@ -178,6 +217,9 @@ mod tests {
         assert!((pc[Healthy.index()].f1 - 0.8).abs() < 1e-12);
         assert_eq!(c.var_accuracy(), 0.5);
         assert_eq!(c.healthy_alarms, 1);
+        // Precision: healthy 1, bias 2/3; recall: healthy 2/3, bias 1.
+        assert!((c.macro_precision() - 5.0 / 6.0).abs() < 1e-12);
+        assert!((c.macro_recall() - 5.0 / 6.0).abs() < 1e-12);
         assert!((c.healthy_max_fault_prob - 0.95).abs() < 1e-6);
         assert!(c.to_text().contains("accuracy 0.8000 over 5 windows"));
     }

@@ -5,9 +5,17 @@
 //! - [`dataset`]: windows, labels, splits, protocols.
 //! - [`train`]: the training loop.
 //! - [`metrics`], [`breakdown`]: accuracy, confusion, per-condition scores.
+//! - [`epoch_data`]: new flights and fault placements for every epoch.
+//! - [`calibration`]: temperature fit and reliability of probabilities.
+//! - [`blind_spots`]: faulty windows no model can see, and why.
+//! - [`baseline`]: the shallow feature baseline (boosted trees).
 //! - [`progress`]: progress lines on stderr.
+pub mod baseline;
+pub mod blind_spots;
 pub mod breakdown;
+pub mod calibration;
 pub mod dataset;
+pub mod epoch_data;
 pub mod flights;
 pub mod metrics;
 pub mod progress;
