@@ -5,7 +5,7 @@
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::cli::train::FlightSource;
+use crate::cli::flight_source::FlightSource;
 use crate::training::baseline::{Baseline, BaselineConfig};
 use crate::training::dataset::{Dataset, DatasetConfig};
 

@@ -3,6 +3,7 @@
 pub mod baseline;
 pub mod demo;
 pub mod diagnose;
+pub mod flight_source;
 pub mod graph;
 pub mod inspect;
 pub mod logging;
