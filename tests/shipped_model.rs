@@ -1,6 +1,8 @@
 //! The shipped model, re-evaluated on freshly simulated flights whose seeds
 //! (hence airframes, winds and pilots) it never saw in training (it was
-//! trained on seeds 0..96; models/README.md). The floors sit below the
+//! trained on seeds from 1,000,000 and validated on 90000..90012;
+//! models/README.md). Measured here: 53.2 % accuracy, 73.2 % faulty
+//! variable over 299 windows. The floors sit below the
 //! held-out figures of models/README.md by a margin for the small sample
 //! drawn here, so a broken model, a changed extraction path or a changed
 //! simulator fails this test.
@@ -14,9 +16,9 @@ use uavdiag::training::flights::{self, SimBatch};
 use uavdiag::training::train;
 
 /// Window accuracy floor on the fresh flights (see models/README.md).
-const ACCURACY_FLOOR: f64 = 0.38;
+const ACCURACY_FLOOR: f64 = 0.50;
 /// Faulty-variable accuracy floor on the fresh flights' faulty windows.
-const VARIABLE_FLOOR: f64 = 0.55;
+const VARIABLE_FLOOR: f64 = 0.70;
 
 fn shipped() -> Diagnoser {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/stdgcn.safetensors");
