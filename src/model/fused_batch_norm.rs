@@ -194,16 +194,7 @@ mod tests {
     use candle_core::{DType, Device, Var};
     use candle_nn::{BatchNormConfig, VarBuilder, VarMap};
 
-    fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
-        (a - b)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap()
-    }
+    use crate::model::test_support::max_diff;
 
     /// candle's training batch norm with random affine parameters, an input
     /// variable with an offset and scale per channel, and a random

@@ -321,16 +321,7 @@ mod tests {
     use candle_core::{DType, Device, Var};
     use candle_nn::{Module, VarBuilder, VarMap};
 
-    fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
-        (a - b)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap()
-    }
+    use crate::model::test_support::max_diff;
 
     fn max_abs(a: &Tensor) -> f32 {
         a.abs()

@@ -151,16 +151,7 @@ mod tests {
         .unwrap()
     }
 
-    fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
-        (a - b)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap()
-    }
+    use crate::model::test_support::max_diff;
 
     /// A network trained with the factors and saved with them folded in
     /// gives the same outputs without them, and unfolding restores it.

@@ -61,3 +61,21 @@ pub use weights::{save, ModelMeta, Provenance};
 
 /// Observer of intermediate outputs: `(stage name, tensor)`.
 pub(crate) type Tap<'a> = &'a mut dyn FnMut(&str, &candle_core::Tensor);
+
+/// Helpers shared by the model's unit tests.
+#[cfg(test)]
+pub(crate) mod test_support {
+    use candle_core::Tensor;
+
+    /// The largest absolute element-wise difference of two tensors.
+    pub fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+    }
+}

@@ -331,16 +331,7 @@ mod tests {
         }
         let candle = s.bn.forward_train(&x).unwrap();
         let after_candle = [stats("bn.running_mean"), stats("bn.running_var")];
-        let diff = |a: &Tensor, b: &Tensor| {
-            (a - b)
-                .unwrap()
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap()
-        };
+        let diff = crate::model::test_support::max_diff;
         assert!(diff(&ours, &candle) < 1e-5);
         for i in 0..2 {
             assert!(
