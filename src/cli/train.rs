@@ -307,10 +307,15 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
     if args.checkpoints.is_none() {
         let _ = std::fs::remove_dir_all(&ckpt);
     }
+    // No epochs (`--epochs 0`, post-processing a model): no curves to draw.
+    let curves_note = if history.is_empty() {
+        String::new()
+    } else {
+        format!(" and {}", curves.display())
+    };
     println!(
-        "wrote {} and {} ({:.0} s training, {:.0} s in all)",
+        "wrote {}{curves_note} ({:.0} s training, {:.0} s in all)",
         args.out.display(),
-        curves.display(),
         trained.seconds,
         started.elapsed().as_secs_f64()
     );
