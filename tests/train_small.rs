@@ -283,3 +283,102 @@ fn the_train_command_keeps_every_epoch_when_asked() {
     assert!(Diagnoser::load(dir.join("m.safetensors")).is_ok());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Training on new flights every epoch, with the shipped recipe's levers
+/// (schedule, clipping, node head, order scales, calibration): every epoch
+/// trains on new flights, the schedule decays, calibration fits its
+/// temperatures, and the saved file (order scales and temperatures folded
+/// in; the folding itself is unit-tested in `model::input_scale`) gives the
+/// trained model's answers and evaluates.
+#[test]
+fn fresh_flights_every_epoch_train_fold_and_calibrate() {
+    use uavdiag::training::epoch_data::EpochData;
+    let val_flights = flights(70_500..70_502);
+    let ds = small_dataset(&val_flights);
+    let data = EpochData {
+        flights: 2,
+        first_seed: 71_000,
+        duration_s: 30.0,
+        profiles: vec![Profile::Manual, Profile::Mission],
+        rate_hz: 10.0,
+        dataset: DatasetConfig {
+            stride: 40,
+            healthy_stride: 40,
+            faults_per_flight: 5,
+            ..DatasetConfig::onboard()
+        },
+        healthy_ratio: 1.5,
+    };
+    let model = ModelConfig {
+        channels: vec![4, 4],
+        head_channels: 4,
+        kernel: 3,
+        fc: 16,
+        temporal_padding: TemporalPadding::Valid,
+        node_classes: true,
+        ..ModelConfig::default()
+    };
+    let cfg = TrainConfig {
+        epochs: 2,
+        batch_size: 8,
+        learning_rate: 1e-2,
+        patience: 0,
+        progress: false,
+        warmup_steps: 2,
+        min_lr_ratio: 0.1,
+        clip_norm: 1.0,
+        node_loss_weight: 0.5,
+        scale_orders: true,
+        calibrate: true,
+        ..TrainConfig::default()
+    };
+    let trained = train::train_windows(
+        train::TrainWindows::Fresh {
+            data: &data,
+            fixed: &[],
+        },
+        &ds,
+        &ds.examples,
+        &model,
+        &cfg,
+        None,
+        10.0,
+        Provenance::default(),
+    )
+    .expect("training");
+    assert_eq!(trained.history.len(), 2);
+    assert!(trained.windows_seen > 0);
+    assert!(trained.history.iter().all(|h| h.val_loss.is_finite()));
+    // Past the warm-up the rate decays toward its floor (the schedule's
+    // length is estimated from epoch 1's size, so the last step need not
+    // sit exactly on the floor).
+    let (l1, l2) = (trained.history[0].lr, trained.history[1].lr);
+    assert!(
+        l2 < l1 && l2 >= cfg.learning_rate * cfg.min_lr_ratio - 1e-12,
+        "{l1} {l2}"
+    );
+    let (t_class, t_var) = trained.temperatures.expect("calibrated");
+    assert!(t_class > 0.0 && t_var > 0.0);
+    // The trained model and its file answer alike.
+    let live = trained.diagnoser().unwrap();
+    let dir = std::env::temp_dir().join(format!("uavdiag-fresh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("m.safetensors");
+    trained.save(&path).unwrap();
+    let loaded = Diagnoser::load(&path).unwrap();
+    assert!(loaded.meta().config.node_classes);
+    let w = ds.window_of(&ds.examples[0]);
+    let (a, b) = (live.infer(w).unwrap(), loaded.infer(w).unwrap());
+    for (x, y) in a.class_probs.iter().zip(&b.class_probs) {
+        assert!(
+            (x - y).abs() < 1e-5,
+            "{:?} vs {:?}",
+            a.class_probs,
+            b.class_probs
+        );
+    }
+    let conf = train::evaluate(&loaded, &ds, &ds.examples, 0.9).unwrap();
+    assert_eq!(conf.total() as usize, ds.examples.len());
+    assert_eq!(conf.reliability.total(), ds.examples.len());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

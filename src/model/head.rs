@@ -114,6 +114,7 @@ impl Head {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::test_support::max_diff;
     use candle_core::{DType, Device, IndexOp};
     use candle_nn::VarMap;
 
@@ -160,22 +161,8 @@ mod tests {
             pooled.i((1, 2, 3)).unwrap().to_scalar::<f32>().unwrap()
         );
         let (c2, n2) = head.from_pooled(&pooled).unwrap();
-        let d = (c2 - class)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
-        let dn = (n2 - node)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let d = max_diff(&c2, &class);
+        let dn = max_diff(&n2, &node);
         assert!(d == 0.0 && dn == 0.0);
     }
 }

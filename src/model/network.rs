@@ -231,6 +231,7 @@ impl Stdgcn {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::test_support::max_diff;
     use crate::model::TemporalPadding;
     use candle_nn::VarMap;
 
@@ -279,14 +280,7 @@ mod tests {
                 .unwrap();
             let (a, _) = model.forward_t(&x, false).unwrap();
             let (b, _) = model.forward_t(&shifted, false).unwrap();
-            let d = (a - b)
-                .unwrap()
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap();
+            let d = max_diff(&a, &b);
             if yaw_level {
                 assert!(d > 1e-4, "yaw level on: the offset should matter ({d})");
             } else {

@@ -218,6 +218,7 @@ impl ModuleT for Stgcm {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::test_support::max_diff;
     use candle_core::{DType, Device};
     use candle_nn::{Module, VarMap};
 
@@ -270,14 +271,7 @@ mod tests {
             .unwrap();
         // Fresh running stats (mean 0, var 1, γ 1, β 0): BN is x/√(1+ε).
         let want = ((h + r).unwrap() / (1.0 + BN_EPS).sqrt()).unwrap();
-        let d = (y - want)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let d = max_diff(&y, &want);
         assert!(d < 1e-5, "{d}");
     }
 
@@ -299,14 +293,7 @@ mod tests {
         let x = Tensor::randn(0f32, 2., (2, 6, 7, 4), &dev).unwrap();
         let ours = s.batch_norm(&x, false).unwrap();
         let candle = s.bn.forward_t(&x, false).unwrap();
-        let d = (ours - candle)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let d = max_diff(&ours, &candle);
         assert!(d < 1e-5, "{d}");
     }
 

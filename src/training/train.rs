@@ -201,6 +201,29 @@ pub fn fit_normalization(ds: &Dataset, train: &[Example]) -> ([f32; N_VARS], [f3
     (mean, std)
 }
 
+impl TrainWindows<'_> {
+    /// A fresh source's windows for epoch `epoch` (1-based); `None` for a
+    /// fixed source, whose windows do not change.
+    fn draw(&self, epoch: usize, seed: u64) -> Result<Option<Epoch>> {
+        match self {
+            TrainWindows::Fixed { .. } => Ok(None),
+            TrainWindows::Fresh { data, fixed } => Ok(Some(data.epoch(epoch, fixed, seed)?)),
+        }
+    }
+
+    /// The dataset and windows to train on: the fixed ones, or those of
+    /// `drawn` (what [`Self::draw`] gave) for a fresh source.
+    fn windows<'s>(&'s self, drawn: Option<&'s Epoch>) -> Result<(&'s Dataset, &'s [Example])> {
+        match (self, drawn) {
+            (TrainWindows::Fixed { ds, examples }, _) => Ok((ds, examples)),
+            (TrainWindows::Fresh { .. }, Some(e)) => Ok((&e.dataset, &e.examples)),
+            (TrainWindows::Fresh { .. }, None) => {
+                anyhow::bail!("a fresh training source needs the windows drawn for the epoch")
+            }
+        }
+    }
+}
+
 /// Train on `train`, early-stop on `val` (examples of other flights).
 // Each argument is a different input of a training run; bundling them into
 // a struct would only rename the call site.
@@ -253,15 +276,8 @@ pub fn train_windows(
     };
     // Epoch 1's windows come first: a fresh source's normalisation and
     // order scales are measured on them.
-    let first = match &source {
-        TrainWindows::Fixed { .. } => None,
-        TrainWindows::Fresh { data, fixed } => Some(data.epoch(1, fixed, cfg.seed)?),
-    };
-    let (fit_ds, fit_ex): (&Dataset, &[Example]) = match (&source, &first) {
-        (TrainWindows::Fixed { ds, examples }, _) => (ds, examples),
-        (_, Some(e)) => (&e.dataset, &e.examples),
-        (TrainWindows::Fresh { .. }, None) => unreachable!("epoch 1 is drawn above"),
-    };
+    let first = source.draw(1, cfg.seed)?;
+    let (fit_ds, fit_ex) = source.windows(first.as_ref())?;
     anyhow::ensure!(!fit_ex.is_empty(), "training set is empty");
     let (mean, std) = match &start {
         Some((from, _)) => {
@@ -343,22 +359,16 @@ pub fn train_windows(
 
     for epoch in 1..=cfg.epochs {
         let t0 = Instant::now();
-        let fresh: Option<Epoch> = match &source {
-            TrainWindows::Fixed { .. } => None,
-            TrainWindows::Fresh { data, fixed } => Some(match next.take() {
-                Some(e) => e,
-                None => data.epoch(epoch, fixed, cfg.seed)?,
-            }),
+        let fresh = match next.take() {
+            Some(e) => Some(e),
+            None => source.draw(epoch, cfg.seed)?,
         };
-        let (ds, examples): (&Dataset, Vec<Example>) = match (&source, &fresh) {
-            (TrainWindows::Fixed { ds, examples }, _) => {
-                let mut ex = examples.to_vec();
-                ex.shuffle(&mut rng);
-                (ds, ex)
-            }
-            (_, Some(e)) => (&e.dataset, e.examples.clone()),
-            (TrainWindows::Fresh { .. }, None) => unreachable!("drawn above"),
-        };
+        let (ds, examples) = source.windows(fresh.as_ref())?;
+        let mut examples = examples.to_vec();
+        // A fresh epoch comes shuffled; the fixed windows are reshuffled.
+        if fresh.is_none() {
+            examples.shuffle(&mut rng);
+        }
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
         if let Some(b) = &bar {
             b.reset();
@@ -472,17 +482,8 @@ pub fn train_windows(
         }
     }
     if cfg.bn_refresh_batches > 0 {
-        let fresh = match &source {
-            TrainWindows::Fixed { .. } => None,
-            TrainWindows::Fresh { data, fixed } => {
-                Some(data.epoch(cfg.epochs + 1, fixed, cfg.seed)?)
-            }
-        };
-        let (ds, ex): (&Dataset, &[Example]) = match (&source, &fresh) {
-            (TrainWindows::Fixed { ds, examples }, _) => (ds, examples),
-            (_, Some(e)) => (&e.dataset, &e.examples),
-            (TrainWindows::Fresh { .. }, None) => unreachable!("drawn above"),
-        };
+        let fresh = source.draw(cfg.epochs + 1, cfg.seed)?;
+        let (ds, ex) = source.windows(fresh.as_ref())?;
         let n = refresh_batch_norm(&net, ds, ex, &meta, cfg, &device)?;
         tracing::info!("batch-norm statistics re-estimated over {n} training windows");
     }
