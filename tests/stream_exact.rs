@@ -191,6 +191,22 @@ fn with_the_node_class_head_streams_exactly() {
     );
 }
 
+/// Per-node biases in every gated convolution (random, so every node's
+/// differ): the runner adds each node its own.
+#[test]
+fn with_per_node_biases_streams_exactly() {
+    check_model(
+        "node-bias",
+        valid(ModelConfig {
+            node_bias: true,
+            node_classes: true,
+            ..Default::default()
+        }),
+        7,
+        100,
+    );
+}
+
 /// Inputs squashed beyond a few deviations (every variable but yaw): the
 /// runner applies the same map per value. The test flight's motors sit at
 /// 1500 with the normalisation's own mean and spread, so a small scale

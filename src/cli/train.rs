@@ -130,6 +130,11 @@ pub struct TrainArgs {
     /// windows, folded into the weights when saved).
     #[arg(long)]
     pub scale_orders: bool,
+    /// A bias per node in every gated convolution (config.node_bias): the
+    /// layers can then tell the variables apart. With --init of a file
+    /// without them, its biases are copied to every node.
+    #[arg(long)]
+    pub node_bias: bool,
     /// Fit softmax temperatures on the validation flights and fold them
     /// into the model.
     #[arg(long)]
@@ -180,7 +185,10 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         Some(path) => {
             let (meta, _) =
                 model::weights::load(path).with_context(|| format!("--init {}", path.display()))?;
-            meta.config
+            ModelConfig {
+                node_bias: meta.config.node_bias || args.node_bias,
+                ..meta.config
+            }
         }
         None => ModelConfig {
             use_graph: !args.no_graph,
@@ -190,6 +198,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
                 PaddingArg::Valid => TemporalPadding::Valid,
             },
             node_classes: args.node_loss > 0.0,
+            node_bias: args.node_bias,
             ..ModelConfig::default()
         },
     };

@@ -57,6 +57,13 @@ pub struct ModelConfig {
     /// answer. Off in files written before it existed.
     #[serde(default)]
     pub node_classes: bool,
+    /// Every gated convolution has a bias per node (`[2·C_out, N]`) instead
+    /// of one per channel: a learned node identity. Without it every layer
+    /// before the head treats the 16 variables alike, so no layer can tie a
+    /// variable to a particular neighbour (roll to roll rate, az to the
+    /// motors). Off in files written before it existed.
+    #[serde(default)]
+    pub node_bias: bool,
 }
 
 impl Default for ModelConfig {
@@ -75,11 +82,17 @@ impl Default for ModelConfig {
             temporal_padding: TemporalPadding::Same,
             yaw_level: false,
             node_classes: false,
+            node_bias: false,
         }
     }
 }
 
 impl ModelConfig {
+    /// Nodes given their own gated-convolution biases (see `node_bias`).
+    pub fn bias_nodes(&self) -> Option<usize> {
+        self.node_bias.then_some(self.n_vars)
+    }
+
     /// Channels entering the first STGCM.
     pub fn input_channels(&self) -> usize {
         if self.use_difference {

@@ -94,12 +94,24 @@ fn col2im_add(d: &Dims, cols: &[f32], dx: &mut [f32]) {
     }
 }
 
+/// A bias `[rows]` (shared by the nodes) or `[rows, nodes]` as `[rows, nodes]`.
+fn per_node(bias: &[f32], rows: usize, nodes: usize) -> std::borrow::Cow<'_, [f32]> {
+    if bias.len() == rows * nodes {
+        bias.into()
+    } else {
+        bias.iter()
+            .flat_map(|&b| std::iter::repeat_n(b, nodes))
+            .collect::<Vec<_>>()
+            .into()
+    }
+}
+
 fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
 
 /// The op: (x `[B, C_in, T, N]`, weight `[2·C_out, C_in, K]`, bias
-/// `[2·C_out]`) → `[B, C_out, T', N]`. One instance per call: it keeps that
+/// `[2·C_out]` or `[2·C_out, N]`) → `[B, C_out, T', N]`. One instance per call: it keeps that
 /// call's GLU activations for the backward.
 struct GatedConvOp {
     c_out: usize,
@@ -147,13 +159,15 @@ impl CustomOp3 for GatedConvOp {
         let w = f32_slice(s2, l2, "gated convolution weight")?;
         let bias = f32_slice(s3, l3, "gated convolution bias")?;
         let (co, l, taps) = (d.c_out, d.cols(), d.taps());
-        if w.len() != 2 * co * taps || bias.len() != 2 * co {
+        let n = d.nodes;
+        if w.len() != 2 * co * taps || (bias.len() != 2 * co && bias.len() != 2 * co * n) {
             bail!(
                 "fused gated convolution: weight {:?} / bias {:?} do not match {d:?}",
                 l2.dims(),
                 l3.dims()
             );
         }
+        let bias = per_node(bias, 2 * co, n);
         let mut saved = vec![0f32; d.batch * 2 * co * l];
         let mut y = vec![0f32; d.batch * co * l];
         let mut cols = vec![0f32; taps * l];
@@ -178,15 +192,19 @@ impl CustomOp3 for GatedConvOp {
             let (value, gate) = pre.split_at_mut(co * l);
             let yb = &mut y[b * co * l..][..co * l];
             for o in 0..co {
-                let (bv, bg) = (bias[o], bias[co + o]);
-                let rows = value[o * l..][..l]
-                    .iter_mut()
-                    .zip(&mut gate[o * l..][..l])
-                    .zip(&mut yb[o * l..][..l]);
-                for ((v, g), out) in rows {
-                    *v += bv;
-                    *g = sigmoid(*g + bg);
-                    *out = *v * *g;
+                let (bv, bg) = (&bias[o * n..][..n], &bias[(co + o) * n..][..n]);
+                // One time column (N nodes) at a time: column t·N + i is node i.
+                let columns = value[o * l..][..l]
+                    .chunks_exact_mut(n)
+                    .zip(gate[o * l..][..l].chunks_exact_mut(n))
+                    .zip(yb[o * l..][..l].chunks_exact_mut(n));
+                for ((vc, gc), oc) in columns {
+                    let nodes = vc.iter_mut().zip(gc).zip(oc).zip(bv.iter().zip(bg));
+                    for (((v, g), out), (bv, bg)) in nodes {
+                        *v += bv;
+                        *g = sigmoid(*g + bg);
+                        *out = *v * *g;
+                    }
                 }
             }
         }
@@ -211,7 +229,9 @@ impl CustomOp3 for GatedConvOp {
         let want_dx = x.track_op();
         let saved = self.saved.lock().expect("gated convolution activations");
         let mut dw = vec![0f32; 2 * co * taps];
-        let mut db = vec![0f32; 2 * co];
+        let n = d.nodes;
+        // Per node; summed over the nodes at the end for a shared bias.
+        let mut db = vec![0f32; 2 * co * n];
         let mut dx = if want_dx {
             vec![0f32; d.batch * d.x_len()]
         } else {
@@ -227,21 +247,33 @@ impl CustomOp3 for GatedConvOp {
                         let (value, gate) = act.split_at(co * l);
                         let dyb = &dy[b * co * l..][..co * l];
                         let (dv, dg) = dpre.split_at_mut(co * l);
+                        let (dbv, dbg) = db.split_at_mut(co * n);
                         for o in 0..co {
-                            let (mut sv, mut sg) = (0f32, 0f32);
-                            let rows = dyb[o * l..][..l]
-                                .iter()
-                                .zip(&value[o * l..][..l])
-                                .zip(&gate[o * l..][..l])
-                                .zip(dv[o * l..][..l].iter_mut().zip(&mut dg[o * l..][..l]));
-                            for (((&g, &a), &s), (dvo, dgo)) in rows {
-                                *dvo = g * s;
-                                *dgo = g * a * s * (1.0 - s);
-                                sv += *dvo;
-                                sg += *dgo;
+                            let (dbv, dbg) = (&mut dbv[o * n..][..n], &mut dbg[o * n..][..n]);
+                            // One time column (N nodes) at a time, as in the forward.
+                            let columns = dyb[o * l..][..l]
+                                .chunks_exact(n)
+                                .zip(value[o * l..][..l].chunks_exact(n))
+                                .zip(gate[o * l..][..l].chunks_exact(n))
+                                .zip(
+                                    dv[o * l..][..l]
+                                        .chunks_exact_mut(n)
+                                        .zip(dg[o * l..][..l].chunks_exact_mut(n)),
+                                );
+                            for (((gc, ac), sc), (dvc, dgc)) in columns {
+                                let nodes = gc
+                                    .iter()
+                                    .zip(ac)
+                                    .zip(sc)
+                                    .zip(dvc.iter_mut().zip(dgc))
+                                    .zip(dbv.iter_mut().zip(dbg.iter_mut()));
+                                for ((((&g, &a), &s), (dvo, dgo)), (bv, bg)) in nodes {
+                                    *dvo = g * s;
+                                    *dgo = g * a * s * (1.0 - s);
+                                    *bv += *dvo;
+                                    *bg += *dgo;
+                                }
                             }
-                            db[o] += sv;
-                            db[co + o] += sg;
                         }
                         let xb = &x[b * d.x_len()..][..d.x_len()];
                         im2col(&d, xb, &mut cols);
@@ -286,13 +318,18 @@ impl CustomOp3 for GatedConvOp {
         Ok((
             dx,
             Some(Tensor::from_vec(dw, w.shape(), dev)?),
-            Some(Tensor::from_vec(db, bias.shape(), dev)?),
+            Some(if bias.rank() == 1 {
+                let shared = db.chunks_exact(n).map(|r| r.iter().sum()).collect();
+                Tensor::from_vec::<_, f32>(shared, bias.shape(), dev)?
+            } else {
+                Tensor::from_vec(db, bias.shape(), dev)?
+            }),
         ))
     }
 }
 
 /// `y = (K1 ∗ x + b1) ⊙ σ(K2 ∗ x + b2)` of `x` `[B, C_in, T, N]` (f32, CPU)
-/// with `weight` `[2·C_out, C_in, K]` and `bias` `[2·C_out]`, `pad` zeros
+/// with `weight` `[2·C_out, C_in, K]` and `bias` `[2·C_out]` (or `[2·C_out, N]`, per node), `pad` zeros
 /// before the window (and `K − 1 − pad` after it when `t_out == T`).
 pub(crate) fn gated_conv(
     x: &Tensor,
@@ -334,19 +371,21 @@ mod tests {
 
     /// A layer with random non-zero biases, an input that is a variable,
     /// and a random projection `r` of the output (the loss is Σ y·r).
-    fn setup(padding: TemporalPadding) -> (VarMap, GatedConv, Var, Tensor) {
+    /// `per_node`: biases `[8, 6]` (one per node) instead of `[8]`.
+    fn setup(padding: TemporalPadding, per_node: bool) -> (VarMap, GatedConv, Var, Tensor) {
         let dev = Device::Cpu;
         let vm = VarMap::new();
-        let conv = GatedConv::new(
+        let conv = GatedConv::with_node_bias(
             3,
             4,
             5,
             padding,
+            per_node.then_some(6),
             VarBuilder::from_varmap(&vm, DType::F32, &dev),
         )
         .unwrap();
         vm.data().lock().unwrap()["bias"]
-            .set(&Tensor::randn(0f32, 0.5, 8, &dev).unwrap())
+            .set(&Tensor::randn(0f32, 0.5, conv.bias.shape(), &dev).unwrap())
             .unwrap();
         let x = Var::randn(0f32, 1., (2, 3, 12, 6), &dev).unwrap();
         let t_out = 12 - conv.shrink();
@@ -358,8 +397,8 @@ mod tests {
         (y * r).unwrap().sum_all().unwrap()
     }
 
-    fn forward_and_gradients(padding: TemporalPadding) {
-        let (_vm, conv, x, r) = setup(padding);
+    fn forward_and_gradients(padding: TemporalPadding, per_node: bool) {
+        let (_vm, conv, x, r) = setup(padding, per_node);
         let fused = conv.forward(&x).unwrap();
         let unfused = conv.forward_unfused(&x).unwrap();
         assert_eq!(fused.dims(), unfused.dims());
@@ -384,20 +423,30 @@ mod tests {
 
     #[test]
     fn matches_the_candle_composition_and_its_gradients_same() {
-        forward_and_gradients(TemporalPadding::Same);
+        forward_and_gradients(TemporalPadding::Same, false);
+    }
+
+    #[test]
+    fn per_node_biases_match_the_candle_composition_and_its_gradients() {
+        forward_and_gradients(TemporalPadding::Same, true);
+        forward_and_gradients(TemporalPadding::Valid, true);
     }
 
     #[test]
     fn matches_the_candle_composition_and_its_gradients_valid() {
-        forward_and_gradients(TemporalPadding::Valid);
+        forward_and_gradients(TemporalPadding::Valid, false);
     }
 
     /// Central differences of the unfused layer's loss against the fused
     /// backward, at a few coordinates of every input.
     #[test]
     fn backward_matches_finite_differences() {
-        for padding in [TemporalPadding::Same, TemporalPadding::Valid] {
-            let (_vm, conv, x, r) = setup(padding);
+        for (padding, per_node) in [
+            (TemporalPadding::Same, false),
+            (TemporalPadding::Valid, false),
+            (TemporalPadding::Valid, true),
+        ] {
+            let (_vm, conv, x, r) = setup(padding, per_node);
             let grads = loss(&conv.forward(&x).unwrap(), &r).backward().unwrap();
             let h = 1e-2f32;
             let cases: [(&str, &Tensor, &[usize]); 3] = [
@@ -446,7 +495,7 @@ mod tests {
 
     #[test]
     fn input_without_gradient_gets_none() {
-        let (_vm, conv, x, r) = setup(TemporalPadding::Valid);
+        let (_vm, conv, x, r) = setup(TemporalPadding::Valid, false);
         let plain = x.as_tensor().detach();
         let grads = loss(&conv.forward(&plain).unwrap(), &r).backward().unwrap();
         assert!(grads.get(&plain).is_none());

@@ -19,7 +19,8 @@ pub struct GatedConv {
     /// `[2·C_out, C_in, K]`: rows `0..C_out` are K1 (the value half), rows
     /// `C_out..` are K2 (the gate half).
     pub(crate) weight: Tensor,
-    /// `[2·C_out]`: b1 then b2.
+    /// `[2·C_out]`: b1 then b2; or `[2·C_out, N]`, one bias per node (see
+    /// [`GatedConv::with_node_bias`]).
     pub(crate) bias: Tensor,
     pub(crate) c_in: usize,
     pub(crate) c_out: usize,
@@ -36,6 +37,22 @@ impl GatedConv {
         padding: TemporalPadding,
         vb: VarBuilder,
     ) -> Result<Self> {
+        Self::with_node_bias(c_in, c_out, kernel, padding, None, vb)
+    }
+
+    /// [`Self::new`], with `Some(N)`: a bias per node, `[2·C_out, N]`. The
+    /// kernel stays shared; the per-node biases let the gates open different
+    /// channels on different variables, so later layers can tell the nodes
+    /// apart (the graph convolution mixes neighbours with fixed weights and
+    /// one channel matrix for all nodes).
+    pub fn with_node_bias(
+        c_in: usize,
+        c_out: usize,
+        kernel: usize,
+        padding: TemporalPadding,
+        nodes: Option<usize>,
+        vb: VarBuilder,
+    ) -> Result<Self> {
         let fan_in = (c_in * kernel) as f64;
         let weight = vb.get_with_hints(
             (2 * c_out, c_in, kernel),
@@ -43,8 +60,12 @@ impl GatedConv {
             candle_nn::init::DEFAULT_KAIMING_NORMAL,
         )?;
         let bound = 1.0 / fan_in.sqrt();
+        let bias_shape: candle_core::Shape = match nodes {
+            None => (2 * c_out,).into(),
+            Some(n) => (2 * c_out, n).into(),
+        };
         let bias = vb.get_with_hints(
-            2 * c_out,
+            bias_shape,
             "bias",
             Init::Uniform {
                 lo: -bound,
@@ -66,7 +87,7 @@ impl GatedConv {
         &self.weight
     }
 
-    /// `[2·C_out]`: b1 then b2.
+    /// `[2·C_out]` (b1 then b2) or `[2·C_out, N]` (per node).
     pub fn bias(&self) -> &Tensor {
         &self.bias
     }
@@ -156,12 +177,21 @@ impl GatedConv {
     pub(crate) fn forward_unfused(&self, x: &Tensor) -> Result<Tensor> {
         let (b, _, t, n) = x.dims4()?;
         let cols = self.im2col(x)?;
-        let pre = self
-            .im2col_weight()?
-            .broadcast_matmul(&cols)?
-            .broadcast_add(&self.bias.reshape((2 * self.c_out, 1))?)?;
         let t_out = t - self.shrink();
-        self.glu(&pre)?.reshape((b, self.c_out, t_out, n))
+        let pre = self.im2col_weight()?.broadcast_matmul(&cols)?.reshape((
+            b,
+            2 * self.c_out,
+            t_out,
+            n,
+        ))?;
+        // [2·C_out, 1, 1] or [2·C_out, 1, N] against [B, 2·C_out, T', N].
+        let bias = match self.bias.rank() {
+            1 => self.bias.reshape((2 * self.c_out, 1, 1))?,
+            _ => self.bias.unsqueeze(1)?,
+        };
+        let pre = pre.broadcast_add(&bias)?;
+        self.glu(&pre.reshape((b, 2 * self.c_out, t_out * n))?)?
+            .reshape((b, self.c_out, t_out, n))
     }
 }
 

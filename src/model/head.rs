@@ -37,10 +37,18 @@ impl Head {
         n_classes: usize,
         padding: TemporalPadding,
         node_classes: bool,
+        bias_nodes: Option<usize>,
         vb: VarBuilder,
     ) -> Result<Self> {
         Ok(Head {
-            temporal: GatedConv::new(c_in, head_channels, kernel, padding, vb.pp("temporal"))?,
+            temporal: GatedConv::with_node_bias(
+                c_in,
+                head_channels,
+                kernel,
+                padding,
+                bias_nodes,
+                vb.pp("temporal"),
+            )?,
             fc1: candle_nn::linear(head_channels * n_vars, fc, vb.pp("fc1"))?,
             fc2: candle_nn::linear(fc, n_classes, vb.pp("fc2"))?,
             node: candle_nn::linear(head_channels, 1, vb.pp("node"))?,
@@ -131,6 +139,7 @@ mod tests {
             6,
             TemporalPadding::Same,
             false,
+            None,
             VarBuilder::from_varmap(&vm, DType::F32, &dev),
         )
         .unwrap();

@@ -14,12 +14,14 @@ use super::network::{a_hat, Stdgcn};
 /// counted). Equal to the trainable tensors a `VarMap` holds for the model.
 pub fn parameter_count(cfg: &ModelConfig) -> usize {
     let k = cfg.kernel;
+    // Bias entries per gated-convolution output row.
+    let nb = cfg.bias_nodes().unwrap_or(1);
     let mut total = 0;
     let mut c_in = cfg.input_channels();
     for &c in &cfg.channels {
-        total += 2 * c * c_in * k + 2 * c; // temporal1
+        total += 2 * c * c_in * k + 2 * c * nb; // temporal1
         total += c * c + c; // graph
-        total += 2 * c * c * k + 2 * c; // temporal2
+        total += 2 * c * c * k + 2 * c * nb; // temporal2
         total += 2 * c; // bn γ, β
         if c_in != c {
             total += c * c_in + c; // residual 1×1
@@ -27,10 +29,13 @@ pub fn parameter_count(cfg: &ModelConfig) -> usize {
         c_in = c;
     }
     let h = cfg.head_channels;
-    total += 2 * h * c_in * k + 2 * h; // head.temporal
+    total += 2 * h * c_in * k + 2 * h * nb; // head.temporal
     total += h * cfg.n_vars * cfg.fc + cfg.fc; // fc1
     total += cfg.fc * cfg.n_classes + cfg.n_classes; // fc2
     total += h + 1; // node head
+    if cfg.node_classes {
+        total += h * cfg.n_classes + cfg.n_classes;
+    }
     total
 }
 
@@ -239,6 +244,11 @@ mod tests {
             },
             ModelConfig {
                 channels: vec![32, 32, 64],
+                ..Default::default()
+            },
+            ModelConfig {
+                node_bias: true,
+                node_classes: true,
                 ..Default::default()
             },
         ] {

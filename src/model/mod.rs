@@ -35,6 +35,7 @@ pub mod head;
 pub mod info;
 pub mod input_scale;
 pub mod network;
+pub mod node_bias;
 mod seeded_init;
 pub mod stgcm;
 pub mod weights;

@@ -93,6 +93,7 @@ impl Stdgcn {
                 config.kernel,
                 padding,
                 &a_hat,
+                config.bias_nodes(),
                 vb.pp(format!("stgcm{}", i + 1)),
             )?);
             c_in = c_out;
@@ -106,6 +107,7 @@ impl Stdgcn {
             config.n_classes,
             padding,
             config.node_classes,
+            config.bias_nodes(),
             vb.pp("head"),
         )?;
         Ok(Stdgcn {

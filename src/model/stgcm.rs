@@ -70,13 +70,15 @@ pub struct Stgcm {
 
 impl Stgcm {
     /// Sub-modules `temporal1`, `graph`, `temporal2`, `bn` and (when
-    /// `c_in != c_out`) `residual` under `vb`.
+    /// `c_in != c_out`) `residual` under `vb`; `bias_nodes`: per-node biases
+    /// in both gated convolutions.
     pub fn new(
         c_in: usize,
         c_out: usize,
         kernel: usize,
         padding: TemporalPadding,
         a_hat: &Tensor,
+        bias_nodes: Option<usize>,
         vb: VarBuilder,
     ) -> Result<Self> {
         let bn_cfg = BatchNormConfig {
@@ -86,9 +88,23 @@ impl Stgcm {
             momentum: BN_MOMENTUM,
         };
         Ok(Stgcm {
-            temporal1: GatedConv::new(c_in, c_out, kernel, padding, vb.pp("temporal1"))?,
+            temporal1: GatedConv::with_node_bias(
+                c_in,
+                c_out,
+                kernel,
+                padding,
+                bias_nodes,
+                vb.pp("temporal1"),
+            )?,
             graph: GraphConv::new(c_out, c_out, a_hat, vb.pp("graph"))?,
-            temporal2: GatedConv::new(c_out, c_out, kernel, padding, vb.pp("temporal2"))?,
+            temporal2: GatedConv::with_node_bias(
+                c_out,
+                c_out,
+                kernel,
+                padding,
+                bias_nodes,
+                vb.pp("temporal2"),
+            )?,
             bn: candle_nn::batch_norm(c_out, bn_cfg, vb.pp("bn"))?,
             residual: if c_in != c_out {
                 Some(Pointwise::new(c_in, c_out, vb.pp("residual"))?)
@@ -232,6 +248,7 @@ mod tests {
             3,
             padding,
             &a_hat,
+            None,
             VarBuilder::from_varmap(&vm, DType::F32, &dev),
         )
         .unwrap();

@@ -300,6 +300,7 @@ struct GluStage {
     /// `[2·C_out][K][C_in]` (time-major, matching the ring's layout); the
     /// value half pre-multiplied by the following batch norm's scale, if any.
     weight: Vec<f32>,
+    /// `[2·C_out][N]`, the value half scaled like the weight.
     bias: Vec<f32>,
     c_in: usize,
     c_out: usize,
@@ -312,7 +313,14 @@ impl GluStage {
     fn new(conv: &GatedConv, value_scale: Option<&[f32]>) -> Result<Self, StreamError> {
         let (c_in, c_out, kernel) = (conv.in_channels(), conv.out_channels(), conv.kernel());
         let stored = values(conv.weight())?; // [2·C_out][C_in][K]
+                                             // [2·C_out][N]: a shared bias repeated over the nodes.
         let mut bias = values(conv.bias())?;
+        if conv.bias().rank() == 1 {
+            bias = bias
+                .iter()
+                .flat_map(|&b| std::iter::repeat_n(b, N))
+                .collect();
+        }
         let mut weight = vec![0.0; stored.len()];
         for o in 0..2 * c_out {
             let s = match value_scale {
@@ -324,7 +332,7 @@ impl GluStage {
                     weight[(o * kernel + k) * c_in + c] = s * stored[(o * c_in + c) * kernel + k];
                 }
             }
-            bias[o] *= s;
+            bias[o * N..][..N].iter_mut().for_each(|b| *b *= s);
         }
         Ok(GluStage {
             inputs: ColumnRing::new(kernel, c_in * N),
@@ -344,9 +352,7 @@ impl GluStage {
         if !self.inputs.is_full() {
             return false;
         }
-        for (row, &b) in self.pre.chunks_exact_mut(N).zip(&self.bias) {
-            row.fill(b);
-        }
+        self.pre.copy_from_slice(&self.bias);
         let depth = self.kernel * self.c_in;
         matmul_acc(
             isa,

@@ -281,8 +281,13 @@ pub fn train_windows(
     anyhow::ensure!(!fit_ex.is_empty(), "training set is empty");
     let (mean, std) = match &start {
         Some((from, _)) => {
+            // A file without per-node biases may start a model with them.
+            let from_cfg = ModelConfig {
+                node_bias: from.config.node_bias || model_cfg.node_bias,
+                ..from.config.clone()
+            };
             anyhow::ensure!(
-                from.config == *model_cfg && (from.rate_hz - rate_hz).abs() < 1e-9,
+                from_cfg == *model_cfg && (from.rate_hz - rate_hz).abs() < 1e-9,
                 "the initial model is {:?} at {} Hz; training asked for {:?} at {rate_hz} Hz",
                 from.config,
                 from.rate_hz,
@@ -307,8 +312,12 @@ pub fn train_windows(
     } else {
         None
     };
-    if let Some((_, tensors)) = &start {
+    if let Some((from, tensors)) = &start {
         let mut tensors = tensors.clone();
+        if model_cfg.node_bias && !from.config.node_bias {
+            let n = model::node_bias::spread(&varmap, &mut tensors)?;
+            tracing::info!("{n} gated-convolution biases spread to every node");
+        }
         for name in varmap.data().lock().expect("varmap lock").keys() {
             anyhow::ensure!(
                 tensors.contains_key(name),
