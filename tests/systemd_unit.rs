@@ -101,7 +101,8 @@ fn offline_security_exposure_stays_low() {
         .and_then(|r| r.split_whitespace().next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("cannot read {line:?}"));
-    assert!(level <= 2.5, "exposure {level} (was 1.7): {line}");
+    // The bound; measured 1.6 with the shipped unit.
+    assert!(level <= 2.0, "exposure {level} (was 1.6): {line}");
     std::fs::remove_dir_all(unit.parent().unwrap()).unwrap();
 }
 
@@ -114,7 +115,10 @@ fn the_unit_has_the_directives_the_deployment_relies_on() {
         .filter(|l| !l.starts_with('#'))
         .collect();
     for d in [
-        "Type=simple",
+        "Type=notify",
+        "NotifyAccess=main",
+        "WatchdogSec=10s",
+        "MemoryMax=256M",
         "ExecStart=/usr/local/bin/uavdiag run --config /etc/uavdiag/uavdiag.toml",
         "Restart=on-failure",
         "User=uavdiag",

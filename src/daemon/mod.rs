@@ -26,6 +26,7 @@ pub mod latency;
 pub mod rates;
 pub mod requests;
 mod service;
+mod service_manager;
 pub mod stale;
 pub mod status_client;
 pub mod worker;

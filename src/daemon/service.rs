@@ -11,6 +11,7 @@ use mavlink::{MavHeader, Message, MessageData};
 use tokio::time::{Instant, Interval, MissedTickBehavior};
 use tracing::{debug, info, warn};
 
+use super::service_manager::ServiceManager;
 use super::worker::{Finished, InferenceWorker};
 use crate::daemon::config::Config;
 use crate::daemon::health::{CommandView, Responder};
@@ -156,6 +157,8 @@ impl Daemon {
         let named_timer = tokio::time::sleep_until(self.instant_at(named_at));
         tokio::pin!(named_timer);
         let mut housekeeping = every(HOUSEKEEPING.as_secs_f64());
+        let mut service_manager = ServiceManager::from_env();
+        service_manager.ready();
         let result = loop {
             tokio::select! {
                 () = &mut shutdown => break Ok(()),
@@ -175,6 +178,7 @@ impl Daemon {
                 _ = housekeeping.tick() => {
                     self.link_stats = link.stats();
                     self.housekeeping();
+                    service_manager.alive(std::time::Instant::now());
                 }
             }
             // A report (on the timer or for a diagnosis) moves the timer.
@@ -187,6 +191,7 @@ impl Daemon {
             }
         };
         info!("stopping");
+        service_manager.stopping();
         self.send(report::statustext(
             &self.cfg.report.statustext_prefix,
             MavSeverity::MAV_SEVERITY_NOTICE,
