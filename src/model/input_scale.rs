@@ -137,19 +137,9 @@ pub fn assign(varmap: &VarMap, tensors: &HashMap<String, Tensor>) -> Result<()> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{a_hat, ModelConfig, TemporalPadding};
-    use candle_core::{DType, Device};
-    use candle_nn::VarBuilder;
-
-    fn build(vm: &VarMap, cfg: &ModelConfig) -> Stdgcn {
-        let dev = Device::Cpu;
-        Stdgcn::new(
-            cfg,
-            &a_hat(true, &dev).unwrap(),
-            VarBuilder::from_varmap(vm, DType::F32, &dev),
-        )
-        .unwrap()
-    }
+    use crate::model::test_support::random_network;
+    use crate::model::{ModelConfig, TemporalPadding};
+    use candle_core::Device;
 
     use crate::model::test_support::max_diff;
 
@@ -164,7 +154,7 @@ mod tests {
                 ..Default::default()
             };
             let vm = VarMap::new();
-            let mut net = build(&vm, &cfg);
+            let mut net = random_network(&vm, &cfg);
             let x = Tensor::randn(0f32, 1., (3, 100, 16), &dev).unwrap();
             let scale = measure(&net, &x).unwrap().unwrap();
             assert_eq!(scale.len(), 5);
@@ -176,7 +166,7 @@ mod tests {
             let mut t = snapshot(&vm).unwrap();
             fold(&mut t, &scale, false).unwrap();
             let vm2 = varmap_of(t.clone()).unwrap();
-            let plain = build(&vm2, &cfg);
+            let plain = random_network(&vm2, &cfg);
             assert!(plain.input_scale().unwrap().is_none());
             let folded = plain.forward_t(&x, false).unwrap().0;
             assert!(max_diff(&with, &folded) < 1e-4, "{padding:?}");
@@ -192,7 +182,7 @@ mod tests {
     #[test]
     fn wrong_factor_count_is_refused() {
         let vm = VarMap::new();
-        let mut net = build(&vm, &ModelConfig::default());
+        let mut net = random_network(&vm, &ModelConfig::default());
         assert!(net.set_input_scale(Some(&[1.0, 2.0])).is_err());
         let mut t = snapshot(&vm).unwrap();
         let e = fold(&mut t, &[1.0; 3], false).unwrap_err().to_string();

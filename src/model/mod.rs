@@ -66,7 +66,22 @@ pub(crate) type Tap<'a> = &'a mut dyn FnMut(&str, &candle_core::Tensor);
 /// Helpers shared by the model's unit tests.
 #[cfg(test)]
 pub(crate) mod test_support {
-    use candle_core::Tensor;
+    use candle_core::{DType, Device, Tensor};
+    use candle_nn::{VarBuilder, VarMap};
+
+    use super::{a_hat, ModelConfig, Stdgcn};
+
+    /// A freshly initialised network of `cfg` on the association graph,
+    /// its parameters in `vm`.
+    pub fn random_network(vm: &VarMap, cfg: &ModelConfig) -> Stdgcn {
+        let dev = Device::Cpu;
+        Stdgcn::new(
+            cfg,
+            &a_hat(true, &dev).unwrap(),
+            VarBuilder::from_varmap(vm, DType::F32, &dev),
+        )
+        .unwrap()
+    }
 
     /// The largest absolute element-wise difference of two tensors.
     pub fn max_diff(a: &Tensor, b: &Tensor) -> f32 {

@@ -239,14 +239,7 @@ mod tests {
 
     /// A freshly initialised network of `cfg` on the association graph.
     fn random_model(cfg: &ModelConfig) -> Stdgcn {
-        let dev = Device::Cpu;
-        let vm = VarMap::new();
-        Stdgcn::new(
-            cfg,
-            &a_hat(true, &dev).unwrap(),
-            VarBuilder::from_varmap(&vm, DType::F32, &dev),
-        )
-        .unwrap()
+        crate::model::test_support::random_network(&VarMap::new(), cfg)
     }
 
     fn stages(model: &Stdgcn, x: &Tensor) -> Vec<(String, Tensor)> {

@@ -31,20 +31,9 @@ pub fn spread(varmap: &VarMap, tensors: &mut HashMap<String, Tensor>) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::test_support::max_diff;
-    use crate::model::{a_hat, ModelConfig, Stdgcn, TemporalPadding};
-    use candle_core::{DType, Device};
-    use candle_nn::VarBuilder;
-
-    fn build(vm: &VarMap, cfg: &ModelConfig) -> Stdgcn {
-        let dev = Device::Cpu;
-        Stdgcn::new(
-            cfg,
-            &a_hat(true, &dev).unwrap(),
-            VarBuilder::from_varmap(vm, DType::F32, &dev),
-        )
-        .unwrap()
-    }
+    use crate::model::test_support::{max_diff, random_network};
+    use crate::model::{ModelConfig, TemporalPadding};
+    use candle_core::Device;
 
     /// Spread biases give the same logits as the shared ones; a trained
     /// per-node bias then changes them (so they are really used).
@@ -56,7 +45,7 @@ mod tests {
             ..Default::default()
         };
         let old_vm = VarMap::new();
-        let old = build(&old_vm, &base);
+        let old = random_network(&old_vm, &base);
         let mut tensors: HashMap<String, Tensor> = old_vm
             .data()
             .lock()
@@ -69,7 +58,7 @@ mod tests {
             node_bias: true,
             ..base
         };
-        let new = build(&new_vm, &cfg);
+        let new = random_network(&new_vm, &cfg);
         // Two per STGCM and the head's.
         assert_eq!(spread(&new_vm, &mut tensors).unwrap(), 5);
         crate::model::input_scale::assign(&new_vm, &tensors).unwrap();
