@@ -1,8 +1,9 @@
 //! The shipped model, re-evaluated on freshly simulated flights whose seeds
 //! (hence airframes, winds and pilots) it never saw in training (it was
-//! trained on seeds from 1,000,000 and validated on 90000..90012;
-//! models/README.md). Measured here: 53.2 % accuracy, 73.2 % faulty
-//! variable over 299 windows. The floors sit below the
+//! trained on seeds from 1,000,000, 2,000,000 and 3,000,000 and validated
+//! on 90000..90012; models/README.md). Measured here: 76.3 % accuracy,
+//! 87.0 % faulty variable over 299 windows (the previous file: 53.2 % and
+//! 73.2 %). The floors sit below the
 //! held-out figures of models/README.md by a margin for the small sample
 //! drawn here, so a broken model, a changed extraction path or a changed
 //! simulator fails this test.
@@ -16,9 +17,9 @@ use uavdiag::training::flights::{self, SimBatch};
 use uavdiag::training::train;
 
 /// Window accuracy floor on the fresh flights (see models/README.md).
-const ACCURACY_FLOOR: f64 = 0.50;
+const ACCURACY_FLOOR: f64 = 0.72;
 /// Faulty-variable accuracy floor on the fresh flights' faulty windows.
-const VARIABLE_FLOOR: f64 = 0.70;
+const VARIABLE_FLOOR: f64 = 0.84;
 
 fn shipped() -> Diagnoser {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/stdgcn.safetensors");
