@@ -262,7 +262,7 @@ fn the_tlog_names_what_to_try_when_its_gyro_source_is_absent() {
     use uavdiag::logs::import::ImportError;
     use uavdiag::telemetry::extract::ImuSource;
     let mut cfg = ImportConfig::default();
-    cfg.extract.gyro_source = ImuSource::HighresImu;
+    cfg.extract.gyro_source = ImuSource::HighresImu.into();
     match import_file(&real(TLOG), &cfg) {
         Err(ImportError::Unusable(r)) => {
             let msg = r.missing[0].to_string();

@@ -423,6 +423,11 @@ fn header(
         s.duration_s(),
         r.segments.len()
     );
+    // DataFlash logs name their IMU instance instead (no MAVLink extract).
+    if let Some(x) = &r.extract {
+        let src = crate::cli::inspect::gyro_source_text(r.config.extract.gyro_source, x);
+        let _ = writeln!(o, "gyro:     {src}");
+    }
     let _ = writeln!(
         o,
         "model:    {} ({}, {} samples)",

@@ -8,16 +8,18 @@ use std::path::PathBuf;
 
 use crate::logs::dataflash_extract::DfRateSource;
 use crate::logs::import::{scan_file, ImportConfig, ImportReport};
-use crate::telemetry::extract::ImuSource;
+use crate::telemetry::extract::{ExtractStats, GyroSource};
 use crate::telemetry::resample::Group;
 
 /// Import options, shared by every command that reads logs.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ImportArgs {
-    /// Body-rate source: raw-imu (default), scaled-imu, scaled-imu2,
-    /// scaled-imu3, highres-imu, attitude (EKF rates; accelerations from RAW_IMU).
+    /// Body-rate source: auto (default: RAW_IMU when the log has it, else
+    /// SCALED_IMU, SCALED_IMU2, SCALED_IMU3 or HIGHRES_IMU, whichever
+    /// streams), raw-imu, scaled-imu, scaled-imu2, scaled-imu3, highres-imu,
+    /// attitude (EKF rates; accelerations from RAW_IMU).
     #[arg(long)]
-    pub gyro: Option<ImuSource>,
+    pub gyro: Option<GyroSource>,
     /// Only messages from this system id (default: any).
     #[arg(long)]
     pub sysid: Option<u8>,
@@ -102,6 +104,24 @@ pub fn run_cli(args: InspectArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The gyro source setting, and with `auto` what it read: `auto
+/// (SCALED_IMU)`, `auto (RAW_IMU at the end; 2 switches)`, `auto (no IMU
+/// message)`.
+pub fn gyro_source_text(setting: GyroSource, x: &ExtractStats) -> String {
+    match (setting, x.imu_source) {
+        (GyroSource::Fixed(s), _) => s.to_string(),
+        (GyroSource::Auto, None) => "auto (no IMU message)".into(),
+        (GyroSource::Auto, Some(s)) if x.imu_switches <= 1 => {
+            format!("auto ({})", s.gyro_message())
+        }
+        (GyroSource::Auto, Some(s)) => format!(
+            "auto ({} at the end; {} switches)",
+            s.gyro_message(),
+            x.imu_switches - 1
+        ),
+    }
+}
+
 /// The report as text for a person.
 pub fn render(r: &ImportReport) -> String {
     let mut o = String::new();
@@ -151,7 +171,7 @@ pub fn render(r: &ImportReport) -> String {
         let _ = writeln!(
             o,
             "extract:  gyro source {}, system {sys}, component {comp}: {} of {} messages used, {} observations; ignored: {} other system, {} other component, {} unwanted type, {} servo port != 0; rejected readings: {} NaN/Inf {:?}, {} Unix-time stamps",
-            cfg.extract.gyro_source, x.used, x.messages, x.observations, x.other_system,
+            gyro_source_text(cfg.extract.gyro_source, x), x.used, x.messages, x.observations, x.other_system,
             x.other_component, x.unwanted_type, x.other_port,
             x.non_finite.values().sum::<u64>(), x.non_finite, x.unix_time
         );

@@ -75,7 +75,7 @@ mod tests {
             overrides: Overrides {
                 link: Some("tcpout:127.0.0.1:5760".into()),
                 system_id: Some(SystemId::Fixed(3)),
-                gyro_source: Some(ImuSource::ScaledImu2),
+                gyro_source: Some(ImuSource::ScaledImu2.into()),
                 no_request_streams: true,
                 alarm_threshold: Some(0.95),
                 ..Overrides::default()
@@ -84,7 +84,7 @@ mod tests {
         let c = args.resolve().unwrap();
         assert_eq!(c.link.url, "tcpout:127.0.0.1:5760");
         assert_eq!(c.link.system_id, SystemId::Fixed(3));
-        assert_eq!(c.telemetry.gyro_source, ImuSource::ScaledImu2);
+        assert_eq!(c.telemetry.gyro_source, ImuSource::ScaledImu2.into());
         assert!(!c.telemetry.request_streams);
         assert_eq!(c.decision.alarm_threshold, 0.95);
 

@@ -15,7 +15,7 @@ use crate::link::endpoint::check_url;
 pub use crate::diagnosis::config::DecisionConfig;
 pub use crate::link::config::{LinkConfig, SystemId};
 pub use crate::model::engine_config::{EngineChoice, EngineConfig};
-pub use crate::telemetry::config::{ImuSource, TelemetryConfig};
+pub use crate::telemetry::config::{GyroSource, ImuSource, TelemetryConfig};
 
 /// The whole configuration file.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -268,10 +268,11 @@ pub struct Overrides {
     /// Our component id (link.component_id).
     #[arg(long, value_name = "ID")]
     pub component_id: Option<u8>,
-    /// Body-rate source (telemetry.gyro_source): raw_imu, scaled_imu,
-    /// scaled_imu2, scaled_imu3, highres_imu or attitude.
+    /// Body-rate source (telemetry.gyro_source): auto (RAW_IMU when it
+    /// streams, else SCALED_IMU, SCALED_IMU2, SCALED_IMU3 or HIGHRES_IMU),
+    /// raw_imu, scaled_imu, scaled_imu2, scaled_imu3, highres_imu or attitude.
     #[arg(long, value_name = "SOURCE")]
-    pub gyro_source: Option<ImuSource>,
+    pub gyro_source: Option<GyroSource>,
     /// Model tick rate on the vehicle clock (telemetry.rate_hz).
     #[arg(long, value_name = "HZ")]
     pub rate_hz: Option<f64>,
@@ -407,11 +408,12 @@ mod tests {
     fn gyro_sources_map_to_their_messages() {
         let id = |g: ImuSource| {
             TelemetryConfig {
-                gyro_source: g,
+                gyro_source: g.into(),
                 ..TelemetryConfig::default()
             }
             .imu_message_id()
         };
+        assert_eq!(TelemetryConfig::default().imu_message_id(), 27, "auto");
         assert_eq!(id(ImuSource::RawImu), 27);
         assert_eq!(id(ImuSource::ScaledImu), 26);
         assert_eq!(id(ImuSource::ScaledImu2), 116);
@@ -423,11 +425,16 @@ mod tests {
     #[test]
     fn gyro_source_is_written_with_underscores_and_read_in_either_form() {
         let c = parse("[telemetry]\ngyro_source = \"scaled_imu2\"\n").unwrap();
-        assert_eq!(c.telemetry.gyro_source, ImuSource::ScaledImu2);
+        assert_eq!(c.telemetry.gyro_source, ImuSource::ScaledImu2.into());
         let c = parse("[telemetry]\ngyro_source = \"highres-imu\"\n").unwrap();
-        assert_eq!(c.telemetry.gyro_source, ImuSource::HighresImu);
+        assert_eq!(c.telemetry.gyro_source, ImuSource::HighresImu.into());
         let text = toml::to_string(&Config::default()).unwrap();
-        assert!(text.contains("gyro_source = \"raw_imu\""), "{text}");
+        assert!(text.contains("gyro_source = \"auto\""), "{text}");
         assert_eq!(parse(&text).unwrap(), Config::default());
+        let mut c = Config::default();
+        c.telemetry.gyro_source = ImuSource::ScaledImu3.into();
+        let text = toml::to_string(&c).unwrap();
+        assert!(text.contains("gyro_source = \"scaled_imu3\""), "{text}");
+        assert_eq!(parse(&text).unwrap(), c);
     }
 }

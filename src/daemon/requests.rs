@@ -1,20 +1,24 @@
 //! Asking the autopilot for the streams the diagnosis needs
 //! (MAV_CMD_SET_MESSAGE_INTERVAL for ATTITUDE, SERVO_OUTPUT_RAW and the
-//! configured IMU message), the way the command protocol wants it:
+//! configured IMU message: RAW_IMU with `gyro_source = auto`), the way the
+//! command protocol wants it:
 //!
 //! - one command in flight at a time, because COMMAND_ACK does not say which
 //!   message id it answers;
 //! - retried (confirmation 0, 1, 2…) when no ACK comes, then given up: the
 //!   daemon keeps working on whatever the autopilot streams anyway;
 //! - asked again after the autopilot reboots (its HEARTBEAT reappears after a
-//!   silence, or its boot time goes back) or the link reconnects.
+//!   silence, or its boot time goes back) or the link reconnects;
+//! - with `auto`, SCALED_IMU is asked for only if RAW_IMU is refused or
+//!   unanswered ([`StreamRequester::for_config`] says why).
 
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavMessage, MavResult, ATTITUDE_DATA, COMMAND_LONG_DATA, SERVO_OUTPUT_RAW_DATA,
+    MavCmd, MavMessage, MavResult, ATTITUDE_DATA, COMMAND_LONG_DATA, SCALED_IMU_DATA,
+    SERVO_OUTPUT_RAW_DATA,
 };
 use mavlink::{MavHeader, MessageData};
 
-use crate::telemetry::config::TelemetryConfig;
+use crate::telemetry::config::{GyroSource, TelemetryConfig};
 
 /// Seconds to wait for a COMMAND_ACK before retrying.
 pub const RETRY_AFTER_S: f64 = 1.0;
@@ -49,6 +53,10 @@ struct InFlight {
 pub struct StreamRequester {
     messages: Vec<u32>,
     outcomes: Vec<Outcome>,
+    /// (asked, instead): `instead` is asked for too once `asked` is refused
+    /// or unanswered; until then only the first `asked_first` messages are.
+    fallback: Option<(u32, u32)>,
+    asked_first: usize,
     interval_us: u32,
     target: Option<(u8, u8)>,
     in_flight: Option<InFlight>,
@@ -63,6 +71,8 @@ impl StreamRequester {
         StreamRequester {
             messages: messages.to_vec(),
             outcomes: vec![Outcome::Pending; messages.len()],
+            fallback: None,
+            asked_first: messages.len(),
             interval_us,
             target: None,
             in_flight: None,
@@ -74,13 +84,25 @@ impl StreamRequester {
 
     /// ATTITUDE, SERVO_OUTPUT_RAW and the configured IMU message at the
     /// configured interval.
+    ///
+    /// With `auto`, RAW_IMU, and SCALED_IMU only as a fallback, when RAW_IMU
+    /// is refused or unanswered. Not both from the start: on ArduPilot,
+    /// which always has RAW_IMU, SCALED_IMU is the same IMU's data again,
+    /// and a second 20 Hz IMU stream costs about an eighth of a 57600-baud
+    /// radio link. An autopilot that refuses RAW_IMU (one without it, e.g.
+    /// PX4) usually streams SCALED_IMU or HIGHRES_IMU, which `auto` reads
+    /// anyway; SCALED_IMU is the one both stacks know.
     pub fn for_config(t: &TelemetryConfig) -> StreamRequester {
         let mut ids = vec![ATTITUDE_DATA::ID, SERVO_OUTPUT_RAW_DATA::ID];
         let imu = t.imu_message_id();
         if !ids.contains(&imu) {
             ids.push(imu);
         }
-        StreamRequester::new(&ids, t.request_interval_us())
+        let mut r = StreamRequester::new(&ids, t.request_interval_us());
+        if t.gyro_source == GyroSource::Auto {
+            r.fallback = Some((imu, SCALED_IMU_DATA::ID));
+        }
+        r
     }
 
     /// The autopilot the requests go to, once its HEARTBEAT was seen.
@@ -101,11 +123,26 @@ impl StreamRequester {
             .collect()
     }
 
-    /// Asks for everything again (autopilot reboot, link reconnection).
+    /// Asks for everything again (autopilot reboot, link reconnection);
+    /// a fallback only if its message is refused again.
     pub fn restart(&mut self) {
+        self.messages.truncate(self.asked_first);
+        self.outcomes.truncate(self.asked_first);
         self.outcomes.fill(Outcome::Pending);
         self.in_flight = None;
         self.rounds += 1;
+    }
+
+    /// The request of message `index` ended with `outcome`.
+    fn settle(&mut self, index: usize, outcome: Outcome) {
+        self.outcomes[index] = outcome;
+        if let Some((asked, instead)) = self.fallback {
+            let failed = !matches!(outcome, Outcome::Accepted | Outcome::Pending);
+            if failed && self.messages[index] == asked && !self.messages.contains(&instead) {
+                self.messages.push(instead);
+                self.outcomes.push(Outcome::Pending);
+            }
+        }
     }
 
     /// A message from the autopilot (only the autopilot's: the caller filters).
@@ -129,11 +166,11 @@ impl StreamRequester {
                     match a.result {
                         MavResult::MAV_RESULT_IN_PROGRESS => {}
                         MavResult::MAV_RESULT_ACCEPTED => {
-                            self.outcomes[f.index] = Outcome::Accepted;
+                            self.settle(f.index, Outcome::Accepted);
                             self.in_flight = None;
                         }
                         other => {
-                            self.outcomes[f.index] = Outcome::Refused(other);
+                            self.settle(f.index, Outcome::Refused(other));
                             self.in_flight = None;
                         }
                     }
@@ -166,7 +203,8 @@ impl StreamRequester {
                 let f = *f;
                 return Some(self.command(target, f.index, f.attempts - 1));
             }
-            self.outcomes[f.index] = Outcome::NoAnswer;
+            let index = f.index;
+            self.settle(index, Outcome::NoAnswer);
             self.in_flight = None;
         }
         let index = self.outcomes.iter().position(|o| *o == Outcome::Pending)?;
@@ -341,7 +379,7 @@ mod tests {
     #[test]
     fn attitude_as_gyro_source_still_requests_the_imu_for_accelerations() {
         let t = TelemetryConfig {
-            gyro_source: crate::telemetry::extract::ImuSource::Attitude,
+            gyro_source: crate::telemetry::extract::ImuSource::Attitude.into(),
             rate_hz: 50.0,
             ..TelemetryConfig::default()
         };
@@ -349,5 +387,47 @@ mod tests {
         let ids: Vec<u32> = r.outcomes().iter().map(|o| o.0).collect();
         assert_eq!(ids, vec![30, 36, 27]);
         assert_eq!(r.interval_us, 10_000);
+    }
+
+    #[test]
+    fn auto_asks_for_scaled_imu_only_when_raw_imu_is_refused() {
+        let mut r = default_requester();
+        r.observe(&AP, &hb(), 0.0);
+        let mut t = 0.0;
+        let mut answer = |r: &mut StreamRequester, result| {
+            t += 0.1;
+            let id = requested(&r.poll(t).unwrap()).0;
+            r.observe(&AP, &ack(result), t);
+            id
+        };
+        assert_eq!(answer(&mut r, MavResult::MAV_RESULT_ACCEPTED), 30);
+        assert_eq!(answer(&mut r, MavResult::MAV_RESULT_ACCEPTED), 36);
+        assert_eq!(answer(&mut r, MavResult::MAV_RESULT_UNSUPPORTED), 27);
+        assert_eq!(answer(&mut r, MavResult::MAV_RESULT_ACCEPTED), 26);
+        assert_eq!(r.poll(10.0), None);
+        // After a reboot RAW_IMU first again; accepted, no SCALED_IMU.
+        r.restart();
+        for want in [30, 36, 27] {
+            assert_eq!(answer(&mut r, MavResult::MAV_RESULT_ACCEPTED), want);
+        }
+        assert_eq!(r.poll(20.0), None);
+        assert_eq!(r.outcomes().len(), 3);
+
+        // Unanswered is the same as refused; a fixed source has no fallback.
+        let mut r = default_requester();
+        r.observe(&AP, &hb(), 0.0);
+        let sent: Vec<u32> = (0..200)
+            .filter_map(|k| r.poll(k as f64 * 0.1).map(|m| requested(&m).0))
+            .collect();
+        assert_eq!(sent, [30, 30, 30, 36, 36, 36, 27, 27, 27, 26, 26, 26]);
+        let mut r = StreamRequester::for_config(&TelemetryConfig {
+            gyro_source: crate::telemetry::extract::ImuSource::RawImu.into(),
+            ..TelemetryConfig::default()
+        });
+        r.observe(&AP, &hb(), 0.0);
+        let sent: Vec<u32> = (0..200)
+            .filter_map(|k| r.poll(k as f64 * 0.1).map(|m| requested(&m).0))
+            .collect();
+        assert_eq!(sent, [30, 30, 30, 36, 36, 36, 27, 27, 27]);
     }
 }

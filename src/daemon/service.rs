@@ -26,6 +26,8 @@ use crate::diagnosis::report;
 use crate::diagnosis::status::DaemonStatus;
 use crate::link::{Link, LinkEvent, LinkSender, LinkStats, Origin};
 use crate::telemetry::arming::heartbeat_armed;
+use crate::telemetry::config::GyroSource;
+use crate::telemetry::imu_choice::PREFERENCE;
 use crate::telemetry::pipeline::Pipeline;
 use crate::telemetry::resample::Tick;
 use crate::telemetry::window::WINDOW_LEN;
@@ -33,6 +35,10 @@ use crate::telemetry::window::WINDOW_LEN;
 /// The watchdog's pseudo-stream for ticks: telemetry that arrives but makes
 /// no tick (a frozen clock) is stale too. No MAVLink id is this large.
 const TICKS: (u32, &str) = (u32::MAX, "ticks");
+/// The watchdog's pseudo-stream for the IMU with `gyro_source = auto`: any
+/// IMU message `auto` may read keeps it fresh (a switch between them is no
+/// outage).
+const ANY_IMU: (u32, &str) = (u32::MAX - 1, "IMU");
 /// Period of the stale check, stream requests and status refresh.
 const HOUSEKEEPING: Duration = Duration::from_millis(100);
 /// Received rates are counted over this many seconds.
@@ -70,6 +76,10 @@ pub(super) struct Daemon {
     status: DaemonStatus,
     link_stats: LinkStats,
     link_down: bool,
+    /// With `auto`: the ids of the IMU messages it may read (watched as
+    /// [`ANY_IMU`]), and how many switches were told in the log.
+    auto_imu_ids: Vec<u32>,
+    imu_switches_told: u64,
 }
 
 fn every(period_s: f64) -> Interval {
@@ -86,10 +96,18 @@ impl Daemon {
     ) -> anyhow::Result<Daemon> {
         let t = &cfg.telemetry;
         let pipeline = telemetry_pipeline(&cfg)?;
+        let auto_imu_ids: Vec<u32> = match t.gyro_source {
+            GyroSource::Auto => PREFERENCE.iter().map(|s| s.accel_message_id()).collect(),
+            GyroSource::Fixed(_) => Vec::new(),
+        };
+        let imu = match t.gyro_source {
+            GyroSource::Auto => ANY_IMU,
+            GyroSource::Fixed(_) => (t.imu_message_id(), t.imu_message_name()),
+        };
         let needed = [
             (ATTITUDE_DATA::ID, "ATTITUDE"),
             (SERVO_OUTPUT_RAW_DATA::ID, "SERVO_OUTPUT_RAW"),
-            (t.imu_message_id(), t.imu_message_name()),
+            imu,
             TICKS,
         ];
         let started = Instant::now();
@@ -104,6 +122,8 @@ impl Daemon {
             diag: Diagnostician::new(WINDOW_LEN, cfg.decision.clone()),
             link_stats: LinkStats::default(),
             link_down: false,
+            auto_imu_ids,
+            imu_switches_told: 0,
             pipeline,
             started,
             out,
@@ -237,7 +257,12 @@ impl Daemon {
     fn on_autopilot(&mut self, header: &MavHeader, msg: &MavMessage, now: f64) {
         let id = msg.message_id();
         self.rates.seen(id, now);
-        self.watchdog.seen(id, now);
+        let watched = if self.auto_imu_ids.contains(&id) {
+            ANY_IMU.0
+        } else {
+            id
+        };
+        self.watchdog.seen(watched, now);
         if let Some(r) = &mut self.requester {
             if r.observe(header, msg, now) {
                 info!("the autopilot rebooted: asking for the streams again");
@@ -248,8 +273,23 @@ impl Daemon {
             self.announce(change);
         }
         self.pipeline.push(header, msg);
+        self.tell_imu_switch();
         while let Some(tick) = self.pipeline.poll() {
             self.on_tick(&tick, now);
+        }
+    }
+
+    /// Logs `auto`'s change of IMU message, if it just made one.
+    fn tell_imu_switch(&mut self) {
+        let Some(choice) = self.pipeline.extractor().imu_choice() else {
+            return;
+        };
+        if choice.switches() == self.imu_switches_told {
+            return;
+        }
+        self.imu_switches_told = choice.switches();
+        if let Some(s) = choice.last_switch() {
+            info!("{s} at vehicle time {:.2} s", s.t_s);
         }
     }
 
@@ -367,6 +407,12 @@ impl Daemon {
         let l = &self.link_stats;
         let x = self.pipeline.extractor().stats();
         let r = self.pipeline.resampler().stats();
+        s.imu_source = x.imu_source;
+        s.imu_message_id = x
+            .imu_source
+            .map_or(self.cfg.telemetry.imu_message_id(), |i| {
+                i.accel_message_id()
+            });
         let c = &mut s.counters;
         c.corrupt_frames = l.corrupt_frames;
         c.lost_frames = l.lost_frames;

@@ -10,12 +10,13 @@ use mavlink::dialects::ardupilotmega::{
     MavCmd, MavMessage, MavResult, MavSeverity, MavState, ATTITUDE_DATA,
     ONBOARD_COMPUTER_STATUS_DATA, SERVO_OUTPUT_RAW_DATA,
 };
-use mavlink::MessageData;
+use mavlink::{Message, MessageData};
 
 use super::decide::State;
 use super::report::{named_float, named_int};
 use crate::classes::FaultClass;
 use crate::model::Inference;
+use crate::telemetry::imu_source::ImuSource;
 use crate::variables::Var;
 
 /// Event counters (monotonic since start).
@@ -58,8 +59,13 @@ pub struct DaemonStatus {
     pub window_len: usize,
     /// Received rates from the autopilot, Hz, by MAVLink message id.
     pub rates: BTreeMap<u32, f32>,
-    /// The IMU message the body rates come from (for `st_hz_imu`).
+    /// The IMU message the accelerations (and, but for `attitude`, the body
+    /// rates) come from: the one in use, else the one asked for (for
+    /// `st_hz_imu`).
     pub imu_message_id: u32,
+    /// Where the body rates are read from now (`st_imu`); None while
+    /// `gyro_source = auto` has chosen none.
+    pub imu_source: Option<ImuSource>,
     pub counters: Counters,
     pub inference_last_ms: Option<f32>,
     pub inference_median_ms: Option<f32>,
@@ -81,6 +87,7 @@ impl DaemonStatus {
             window_len,
             rates: BTreeMap::new(),
             imu_message_id,
+            imu_source: None,
             counters: Counters::default(),
             inference_last_ms: None,
             inference_median_ms: None,
@@ -98,8 +105,10 @@ fn sat(n: u64) -> i32 {
 /// `st_state` INT (0 warmup, 1 healthy, 2 fault, 3 stale), `st_fill` and
 /// `st_len` INT (window samples), `st_inf_ms`, `st_inf_med` and `st_inf_p99`
 /// FLOAT (last, median and p99 inference ms, -1 before the first), `st_hz_att`, `st_hz_imu`, `st_hz_pwm`
-/// FLOAT (ATTITUDE, the IMU message, SERVO_OUTPUT_RAW), counters INT
-/// `st_corrupt`, `st_lost`, `st_foreign`, `st_nan`, `st_gaps`, `st_clkrst`,
+/// FLOAT (ATTITUDE, the IMU message, SERVO_OUTPUT_RAW), `st_imu` INT (the
+/// MAVLink id of the message the body rates are read from: 27 RAW_IMU, 26
+/// SCALED_IMU, 116/129 SCALED_IMU2/3, 105 HIGHRES_IMU, 30 ATTITUDE; -1 none
+/// yet), counters INT `st_corrupt`, `st_lost`, `st_foreign`, `st_nan`, `st_gaps`, `st_clkrst`,
 /// `st_reconn`, `st_dropped`, `st_infer`, `st_skipped`, `st_inf_err`, and
 /// `st_uptime` INT (s). `st_state` 4 is idle (vehicle disarmed).
 pub fn status_values(s: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
@@ -116,6 +125,12 @@ pub fn status_values(s: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
         named_float("st_hz_att", rate(ATTITUDE_DATA::ID), t),
         named_float("st_hz_imu", rate(s.imu_message_id), t),
         named_float("st_hz_pwm", rate(SERVO_OUTPUT_RAW_DATA::ID), t),
+        named_int(
+            "st_imu",
+            s.imu_source
+                .map_or(-1, |i| sat(u64::from(i.gyro_message_id()))),
+            t,
+        ),
         named_int("st_corrupt", sat(c.corrupt_frames), t),
         named_int("st_lost", sat(c.lost_frames), t),
         named_int("st_foreign", sat(c.foreign_messages), t),
@@ -260,6 +275,13 @@ impl StatusReport {
                 hz("st_hz_pwm")
             ),
         );
+        if let Some(id) = int("st_imu") {
+            let name = u32::try_from(id)
+                .ok()
+                .and_then(MavMessage::default_message_from_id)
+                .map_or("none yet".into(), |m| m.message_name().to_string());
+            row(&mut out, "body rates", format!("from {name}"));
+        }
         let n = |k: &str| int(k).map_or("-".into(), |v| v.to_string());
         row(
             &mut out,
@@ -401,7 +423,8 @@ mod tests {
 
     #[test]
     fn status_values_round_trip_through_a_report() {
-        let mut s = DaemonStatus::new(100, 27);
+        let mut s = DaemonStatus::new(100, 26);
+        s.imu_source = Some(ImuSource::ScaledImu);
         s.state = State::Fault {
             class: FaultClass::Lock,
             var: Var::PitchRate,
@@ -409,7 +432,7 @@ mod tests {
         };
         s.window_fill = 100;
         s.rates.insert(30, 20.0);
-        s.rates.insert(27, 19.5);
+        s.rates.insert(26, 19.5);
         s.rates.insert(36, 10.0);
         s.counters.corrupt_frames = 3;
         s.counters.lost_frames = 7;
@@ -437,6 +460,7 @@ mod tests {
         assert_eq!(r.ints["st_lost"], 7);
         assert_eq!(r.ints["st_uptime"], 3723);
         assert_eq!(r.floats["st_hz_imu"], 19.5);
+        assert_eq!(r.ints["st_imu"], 26);
         assert_eq!(r.floats["st_inf_p99"], 4.25);
         assert!(!r.is_complete(), "no ack or computer status yet");
         let table = r.render();
@@ -447,6 +471,7 @@ mod tests {
             "100/100 samples",
             "last 2.50 ms, median 2.00 ms, p99 4.25 ms, 420 runs, 2 skipped (busy), 0 failed",
             "ATTITUDE 20.0, IMU 19.5, SERVO_OUTPUT_RAW 10.0",
+            "body rates   from SCALED_IMU",
             "corrupt 3, lost 7",
             "01h 02m 03s",
         ] {

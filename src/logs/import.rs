@@ -21,7 +21,8 @@ use super::dataflash_text::DataflashTextReader;
 use super::tlog::{self, TlogItem, TlogReader, TlogStats};
 use crate::series::FlightSeries;
 use crate::telemetry::arming::heartbeat_armed;
-use crate::telemetry::extract::{ExtractConfig, ExtractStats, ImuSource};
+use crate::telemetry::extract::{ExtractConfig, ExtractStats, GyroSource, ImuSource};
+use crate::telemetry::imu_choice::PREFERENCE;
 use crate::telemetry::pipeline::Pipeline;
 use crate::telemetry::resample::{
     Group, ResampleConfig, ResampleConfigError, ResampleStats, Resampler, Tick,
@@ -515,7 +516,7 @@ fn missing_mavlink(
     let imu_hint = |needed: &dyn Fn(ImuSource) -> &'static str| -> String {
         let others: Vec<String> = ImuSource::ALL
             .into_iter()
-            .filter(|&s| s != cfg.gyro_source && count(needed(s), true) > 0)
+            .filter(|&s| GyroSource::Fixed(s) != cfg.gyro_source && count(needed(s), true) > 0)
             .map(|s| format!("--gyro {s}"))
             .collect();
         if others.is_empty() {
@@ -523,6 +524,28 @@ fn missing_mavlink(
         } else {
             format!("; try {}", others.join(" or "))
         }
+    };
+    // What a fixed source lacks (`what`: rates or their accelerations), or
+    // why `auto` found no IMU message to read.
+    let imu_reason = |fixed: &dyn Fn(ImuSource) -> &'static str, what: &str| -> String {
+        let src = match cfg.gyro_source {
+            GyroSource::Fixed(s) => s,
+            GyroSource::Auto => {
+                let names: Vec<&str> = PREFERENCE.iter().map(|s| s.gyro_message()).collect();
+                let all: u64 = names.iter().map(|n| count(n, false)).sum();
+                let ours: u64 = names.iter().map(|n| count(n, true)).sum();
+                let list = names.join(", ");
+                return if all == 0 {
+                    format!("no IMU message ({list}) in this log (gyro source auto)")
+                } else if ours == 0 {
+                    format!("{all} IMU messages in this log, none from {from} (gyro source auto); see --sysid/--compid")
+                } else {
+                    format!("none of the {ours} IMU messages from {from} was usable (gyro source auto: Unix-time stamps or NaN; see the extract counts)")
+                };
+            }
+        };
+        let src_text = format!(" ({what}gyro source {src})");
+        explain(fixed(src), &src_text) + &imu_hint(fixed)
     };
     let mut out = Vec::new();
     for g in never_delivered(resampler) {
@@ -533,15 +556,8 @@ fn missing_mavlink(
             ),
             Group::Pwm => explain("SERVO_OUTPUT_RAW", ""),
             Group::Attitude => explain("ATTITUDE", ""),
-            Group::Gyro => {
-                let src = format!(" (gyro source {})", cfg.gyro_source);
-                explain(cfg.gyro_source.gyro_message(), &src) + &imu_hint(&ImuSource::gyro_message)
-            }
-            Group::Accel => {
-                let src = format!(" (accelerations of gyro source {})", cfg.gyro_source);
-                explain(cfg.gyro_source.accel_message(), &src)
-                    + &imu_hint(&ImuSource::accel_message)
-            }
+            Group::Gyro => imu_reason(&ImuSource::gyro_message, ""),
+            Group::Accel => imu_reason(&ImuSource::accel_message, "accelerations of "),
         };
         out.push(Missing {
             vars: g.needed_by(),
@@ -701,10 +717,9 @@ mod tests {
             .into_iter()
             .filter(|(_, m)| !matches!(m, MavMessage::RAW_IMU(_)))
             .collect();
-        let report = unusable(series_from_messages(
-            no_raw.clone(),
-            &ImportConfig::default(),
-        ));
+        let mut raw_imu = ImportConfig::default();
+        raw_imu.extract.gyro_source = ImuSource::RawImu.into();
+        let report = unusable(series_from_messages(no_raw.clone(), &raw_imu));
         assert_eq!(report.missing.len(), 2);
         let gyro = report.missing[0].to_string();
         assert_eq!(
@@ -716,12 +731,44 @@ mod tests {
             .to_string()
             .starts_with("ax, ay, az: no RAW_IMU"));
         // The error message carries the reasons too.
-        let err = series_from_messages(no_raw.clone(), &ImportConfig::default()).unwrap_err();
+        let err = series_from_messages(no_raw.clone(), &raw_imu).unwrap_err();
         assert!(err.to_string().contains("try --gyro scaled-imu2"), "{err}");
         // Following the hint works.
         let mut cfg = ImportConfig::default();
-        cfg.extract.gyro_source = ImuSource::ScaledImu2;
-        assert!(series_from_messages(no_raw, &cfg).is_ok());
+        cfg.extract.gyro_source = ImuSource::ScaledImu2.into();
+        assert!(series_from_messages(no_raw.clone(), &cfg).is_ok());
+        // So does the default, auto, which finds SCALED_IMU2 by itself.
+        let (_, report) = series_from_messages(no_raw, &ImportConfig::default()).unwrap();
+        let x = report.extract.unwrap();
+        assert_eq!(x.imu_source, Some(ImuSource::ScaledImu2));
+        assert_eq!(x.imu_switches, 1);
+    }
+
+    #[test]
+    fn auto_without_any_imu_message_names_them_all() {
+        let no_imu: Vec<_> = flight(3)
+            .into_iter()
+            .filter(|(_, m)| !matches!(m, MavMessage::RAW_IMU(_) | MavMessage::SCALED_IMU2(_)))
+            .collect();
+        let report = unusable(series_from_messages(no_imu, &ImportConfig::default()));
+        assert_eq!(
+            report.missing[0].reason,
+            "no IMU message (RAW_IMU, SCALED_IMU, SCALED_IMU2, SCALED_IMU3, HIGHRES_IMU) \
+             in this log (gyro source auto)"
+        );
+        assert_eq!(report.missing[1].vars, [Var::Ax, Var::Ay, Var::Az]);
+    }
+
+    #[test]
+    fn auto_reads_raw_imu_exactly_as_the_fixed_source_does() {
+        let mut raw_imu = ImportConfig::default();
+        raw_imu.extract.gyro_source = ImuSource::RawImu.into();
+        let (fixed, _) = series_from_messages(flight(10), &raw_imu).unwrap();
+        let (auto, report) = series_from_messages(flight(10), &ImportConfig::default()).unwrap();
+        assert_eq!(auto.t0_s, fixed.t0_s);
+        assert_eq!(auto.valid, fixed.valid);
+        assert!(auto.samples == fixed.samples, "the same values");
+        assert_eq!(report.extract.unwrap().imu_source, Some(ImuSource::RawImu));
     }
 
     #[test]

@@ -4,23 +4,22 @@
 use serde::{Deserialize, Serialize};
 
 use super::extract::ExtractConfig;
-pub use super::extract::ImuSource;
+pub use super::imu_source::{GyroSource, ImuSource};
 use super::resample::ResampleConfig;
 
-/// `telemetry.gyro_source` in the file: the source's name with underscores
-/// (`raw_imu`), as the shipped config writes it; dashes (`raw-imu`, the CLI
-/// form of `uavdiag inspect`) are accepted too.
-mod imu_source_name {
-    use super::ImuSource;
+/// `telemetry.gyro_source` in the file: `auto` or the source's name with
+/// underscores (`raw_imu`), as the shipped config writes it; dashes
+/// (`raw-imu`, the CLI form of `uavdiag inspect`) are accepted too.
+mod gyro_source_name {
+    use super::GyroSource;
     use serde::{Deserialize, Deserializer, Serializer};
 
-    pub fn serialize<S: Serializer>(src: &ImuSource, s: S) -> Result<S::Ok, S::Error> {
+    pub fn serialize<S: Serializer>(src: &GyroSource, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_str(&src.name().replace('-', "_"))
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<ImuSource, D::Error> {
-        let text = String::deserialize(d)?;
-        text.parse().map_err(serde::de::Error::custom)
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<GyroSource, D::Error> {
+        GyroSource::deserialize(d)
     }
 }
 
@@ -28,10 +27,11 @@ mod imu_source_name {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TelemetryConfig {
-    /// Source of the body rates (and accelerations): the telemetry's own type,
-    /// so the extractor and the stream requests cannot disagree.
-    #[serde(with = "imu_source_name")]
-    pub gyro_source: ImuSource,
+    /// Source of the body rates (and accelerations): `auto` or one message;
+    /// the telemetry's own type, so the extractor and the stream requests
+    /// cannot disagree.
+    #[serde(with = "gyro_source_name")]
+    pub gyro_source: GyroSource,
     /// The model's tick on the vehicle clock, Hz (the weights were trained at one rate).
     pub rate_hz: f64,
     /// Ask the autopilot for the streams (MAV_CMD_SET_MESSAGE_INTERVAL).
@@ -46,7 +46,7 @@ pub struct TelemetryConfig {
 impl Default for TelemetryConfig {
     fn default() -> Self {
         TelemetryConfig {
-            gyro_source: ImuSource::RawImu,
+            gyro_source: GyroSource::Auto,
             rate_hz: 10.0,
             request_streams: true,
             request_interval_ms: None,
@@ -56,19 +56,16 @@ impl Default for TelemetryConfig {
 }
 
 impl TelemetryConfig {
-    /// The IMU message to stream: the gyro's, which also carries the
+    /// The IMU message to stream (first): the gyro's, which also carries the
     /// accelerations; with `attitude` the rates come from ATTITUDE and the
-    /// accelerations still need RAW_IMU.
+    /// accelerations still need RAW_IMU; with `auto`, RAW_IMU.
     pub fn imu_message_name(&self) -> &'static str {
-        self.gyro_source.accel_message()
+        self.gyro_source.first_choice().accel_message()
     }
 
     /// The MAVLink id of [`Self::imu_message_name`].
     pub fn imu_message_id(&self) -> u32 {
-        use mavlink::Message;
-        let name = self.imu_message_name();
-        mavlink::dialects::ardupilotmega::MavMessage::message_id_from_name(name)
-            .unwrap_or_else(|| unreachable!("{name} is a message of the dialect"))
+        self.gyro_source.first_choice().accel_message_id()
     }
 
     /// The extraction and resampling this section asks for, reading the

@@ -5,15 +5,17 @@
 //! Sources (ARCHITECTURE.md, "where the 16 variables come from"): PWM from
 //! SERVO_OUTPUT_RAW servo1..4 on port 0; angles from ATTITUDE; body rates from
 //! the raw gyro by default (ATTITUDE's rates are the EKF's bias-corrected
-//! output and hide a faulty gyro), accelerations from the same IMU.
+//! output and hide a faulty gyro), accelerations from the same IMU. With
+//! `gyro_source = auto` (the default) the IMU message is chosen from those
+//! that arrive ([`ImuChoice`]): RAW_IMU when it streams.
 
 use std::collections::BTreeMap;
-use std::fmt;
-use std::str::FromStr;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavHeader, Message};
 
+use super::imu_choice::ImuChoice;
+pub use super::imu_source::{GyroSource, ImuSource, UnknownImuSource};
 use super::observation::{Observation, Reading};
 use super::resample::reading_is_finite;
 
@@ -26,91 +28,10 @@ const U32_US_PERIOD_S: f64 = 4_294.967_296;
 /// cannot be put on the boot clock.
 const MAX_BOOT_TIME_S: f64 = 1.0e8;
 
-/// Where body rates (and, with them, accelerations) come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ImuSource {
-    /// RAW_IMU (ArduPilot: first IMU, mrad/s and milli-g).
-    #[default]
-    RawImu,
-    ScaledImu,
-    /// ArduPilot's second IMU.
-    ScaledImu2,
-    ScaledImu3,
-    /// HIGHRES_IMU, already SI (ArduPilot 4.7 sends it, 4.5 does not).
-    HighresImu,
-    /// ATTITUDE rollspeed.. (EKF output); accelerations from RAW_IMU.
-    Attitude,
-}
-
-impl ImuSource {
-    pub const ALL: [ImuSource; 6] = [
-        ImuSource::RawImu,
-        ImuSource::ScaledImu,
-        ImuSource::ScaledImu2,
-        ImuSource::ScaledImu3,
-        ImuSource::HighresImu,
-        ImuSource::Attitude,
-    ];
-
-    /// The CLI/config name (`raw-imu`, ...).
-    pub fn name(self) -> &'static str {
-        match self {
-            ImuSource::RawImu => "raw-imu",
-            ImuSource::ScaledImu => "scaled-imu",
-            ImuSource::ScaledImu2 => "scaled-imu2",
-            ImuSource::ScaledImu3 => "scaled-imu3",
-            ImuSource::HighresImu => "highres-imu",
-            ImuSource::Attitude => "attitude",
-        }
-    }
-
-    /// The MAVLink message the body rates come from.
-    pub fn gyro_message(self) -> &'static str {
-        match self {
-            ImuSource::RawImu => "RAW_IMU",
-            ImuSource::ScaledImu => "SCALED_IMU",
-            ImuSource::ScaledImu2 => "SCALED_IMU2",
-            ImuSource::ScaledImu3 => "SCALED_IMU3",
-            ImuSource::HighresImu => "HIGHRES_IMU",
-            ImuSource::Attitude => "ATTITUDE",
-        }
-    }
-
-    /// The MAVLink message the accelerations come from.
-    pub fn accel_message(self) -> &'static str {
-        match self {
-            ImuSource::Attitude => "RAW_IMU",
-            other => other.gyro_message(),
-        }
-    }
-}
-
-impl fmt::Display for ImuSource {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-#[derive(Debug, thiserror::Error)]
-#[error("unknown IMU source '{0}' (expected raw-imu, scaled-imu, scaled-imu2, scaled-imu3, highres-imu or attitude)")]
-pub struct UnknownImuSource(String);
-
-impl FromStr for ImuSource {
-    type Err = UnknownImuSource;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let s = s.trim().to_ascii_lowercase().replace('_', "-");
-        ImuSource::ALL
-            .into_iter()
-            .find(|src| src.name() == s)
-            .ok_or(UnknownImuSource(s))
-    }
-}
-
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExtractConfig {
-    pub gyro_source: ImuSource,
+    pub gyro_source: GyroSource,
     /// Only this system (the vehicle); `None` takes every system.
     pub system_id: Option<u8>,
     /// Only this component (the autopilot, 1); `None` takes every component.
@@ -120,7 +41,7 @@ pub struct ExtractConfig {
 impl Default for ExtractConfig {
     fn default() -> Self {
         Self {
-            gyro_source: ImuSource::RawImu,
+            gyro_source: GyroSource::Auto,
             system_id: None,
             component_id: Some(1),
         }
@@ -146,6 +67,11 @@ pub struct ExtractStats {
     pub unix_time: u64,
     /// All rejected readings (non-finite + Unix time).
     pub rejected: u64,
+    /// The IMU message the rates and accelerations are read from now (with
+    /// `auto`, None until one was chosen).
+    pub imu_source: Option<ImuSource>,
+    /// With `auto`: changes of `imu_source`, the first choice included.
+    pub imu_switches: u64,
 }
 
 /// Turns MAVLink messages into observations; drive it message by message.
@@ -153,18 +79,42 @@ pub struct ExtractStats {
 pub struct Extractor {
     cfg: ExtractConfig,
     stats: ExtractStats,
+    /// With `auto`: the choice of the IMU message.
+    choice: Option<ImuChoice>,
     /// Latest time from a message with a wide boot clock, to place
     /// SERVO_OUTPUT_RAW's wrapping u32 microseconds.
     reference_s: Option<f64>,
 }
 
+/// RAW_IMU / SCALED_IMU* (accelerations in milli-g, rates in mrad/s) as
+/// SI (rates rad/s, accelerations m/s²).
+fn scaled_imu_si(imu: [i16; 6]) -> ([f32; 3], [f32; 3]) {
+    let si = |k: usize, scale: f64| (imu[k] as f64 * scale) as f32;
+    let rates = [si(3, 1e-3), si(4, 1e-3), si(5, 1e-3)];
+    let acc = [si(0, G / 1e3), si(1, G / 1e3), si(2, G / 1e3)];
+    (rates, acc)
+}
+
 impl Extractor {
     pub fn new(cfg: ExtractConfig) -> Self {
+        let (choice, imu_source) = match cfg.gyro_source {
+            GyroSource::Auto => (Some(ImuChoice::default()), None),
+            GyroSource::Fixed(s) => (None, Some(s)),
+        };
         Self {
             cfg,
-            stats: ExtractStats::default(),
+            stats: ExtractStats {
+                imu_source,
+                ..ExtractStats::default()
+            },
+            choice,
             reference_s: None,
         }
+    }
+
+    /// With `auto`: the choice of the IMU message (its last switch, to tell).
+    pub fn imu_choice(&self) -> Option<&ImuChoice> {
+        self.choice.as_ref()
     }
 
     pub fn config(&self) -> &ExtractConfig {
@@ -197,9 +147,13 @@ impl Extractor {
         let before = out.len();
         let rejected_before = self.stats.rejected;
         let name = msg.message_name();
-        // Whether this message is the configured source of rates / accelerations.
-        let gyro_here = self.cfg.gyro_source.gyro_message() == name;
-        let accel_here = self.cfg.gyro_source.accel_message() == name;
+        // With a fixed source: whether this message is the configured source
+        // of rates / accelerations (with `auto`, decided per IMU message).
+        let (gyro_here, accel_here) = match self.cfg.gyro_source {
+            GyroSource::Fixed(s) => (s.gyro_message() == name, s.accel_message() == name),
+            GyroSource::Auto => (false, false),
+        };
+        let auto = self.choice.is_some();
         match msg {
             MavMessage::ATTITUDE(m) => {
                 let t = self.boot_ms(m.time_boot_ms);
@@ -220,32 +174,30 @@ impl Extractor {
             }
             MavMessage::RAW_IMU(m) => {
                 let t = self.boot_us(m.time_usec);
-                let imu = [m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro];
-                self.emit_scaled_imu(out, name, t, imu, gyro_here, accel_here);
+                let imu = scaled_imu_si([m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro]);
+                self.emit_imu(out, ImuSource::RawImu, t, imu, (gyro_here, accel_here));
             }
             MavMessage::SCALED_IMU(m) => {
                 let t = self.boot_ms(m.time_boot_ms);
-                let imu = [m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro];
-                self.emit_scaled_imu(out, name, t, imu, gyro_here, accel_here);
+                let imu = scaled_imu_si([m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro]);
+                self.emit_imu(out, ImuSource::ScaledImu, t, imu, (gyro_here, accel_here));
             }
             MavMessage::SCALED_IMU2(m) => {
                 let t = self.boot_ms(m.time_boot_ms);
-                let imu = [m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro];
-                self.emit_scaled_imu(out, name, t, imu, gyro_here, accel_here);
+                let imu = scaled_imu_si([m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro]);
+                self.emit_imu(out, ImuSource::ScaledImu2, t, imu, (gyro_here, accel_here));
             }
             MavMessage::SCALED_IMU3(m) => {
                 let t = self.boot_ms(m.time_boot_ms);
-                let imu = [m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro];
-                self.emit_scaled_imu(out, name, t, imu, gyro_here, accel_here);
+                let imu = scaled_imu_si([m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro]);
+                self.emit_imu(out, ImuSource::ScaledImu3, t, imu, (gyro_here, accel_here));
             }
-            MavMessage::HIGHRES_IMU(m) if gyro_here || accel_here => {
+            // Its clock is read only when it may be used (it sets the
+            // reference of SERVO_OUTPUT_RAW's wrapping time).
+            MavMessage::HIGHRES_IMU(m) if gyro_here || accel_here || auto => {
                 let t = self.boot_us(m.time_usec);
-                if gyro_here {
-                    self.emit(out, name, t, Reading::Gyro([m.xgyro, m.ygyro, m.zgyro]));
-                }
-                if accel_here {
-                    self.emit(out, name, t, Reading::Accel([m.xacc, m.yacc, m.zacc]));
-                }
+                let imu = ([m.xgyro, m.ygyro, m.zgyro], [m.xacc, m.yacc, m.zacc]);
+                self.emit_imu(out, ImuSource::HighresImu, t, imu, (gyro_here, accel_here));
             }
             _ => {}
         }
@@ -260,23 +212,37 @@ impl Extractor {
         }
     }
 
-    /// RAW_IMU / SCALED_IMU*: accelerations in milli-g, rates in mrad/s.
-    fn emit_scaled_imu(
+    /// One IMU message's rates and accelerations (SI), emitted as far as
+    /// they are the source's: with a fixed source as `fixed_here` says,
+    /// with `auto` when the choice, told of this usable message, uses it.
+    fn emit_imu(
         &mut self,
         out: &mut Vec<Observation>,
-        name: &'static str,
+        source: ImuSource,
         t: Option<f64>,
-        imu: [i16; 6],
-        gyro: bool,
-        accel: bool,
+        (gyro, acc): ([f32; 3], [f32; 3]),
+        fixed_here: (bool, bool),
     ) {
-        let si = |k: usize, scale: f64| (imu[k] as f64 * scale) as f32;
-        if gyro {
-            let rates = [si(3, 1e-3), si(4, 1e-3), si(5, 1e-3)];
-            self.emit(out, name, t, Reading::Gyro(rates));
+        let (gyro_here, accel_here) = match &mut self.choice {
+            None => fixed_here,
+            Some(choice) => {
+                // A message the extractor would reject (Unix-time stamp, NaN)
+                // does not make its source stream.
+                let usable = t.is_some() && gyro.iter().chain(&acc).all(|v| v.is_finite());
+                let used = match t {
+                    Some(t_s) if usable => choice.seen(source, t_s),
+                    _ => choice.current() == Some(source),
+                };
+                self.stats.imu_source = choice.current();
+                self.stats.imu_switches = choice.switches();
+                (used, used)
+            }
+        };
+        let name = source.gyro_message();
+        if gyro_here {
+            self.emit(out, name, t, Reading::Gyro(gyro));
         }
-        if accel {
-            let acc = [si(0, G / 1e3), si(1, G / 1e3), si(2, G / 1e3)];
+        if accel_here {
             self.emit(out, name, t, Reading::Accel(acc));
         }
     }
@@ -403,11 +369,14 @@ mod tests {
             zacc: -1000,
             ..Default::default()
         });
-        let mut x = Extractor::new(ExtractConfig::default());
+        let mut x = Extractor::new(ExtractConfig {
+            gyro_source: ImuSource::RawImu.into(),
+            ..Default::default()
+        });
         assert!(run(&mut x, AUTOPILOT, scaled2.clone()).is_empty());
         assert_eq!(x.stats().unwanted_type, 1);
         let mut x = Extractor::new(ExtractConfig {
-            gyro_source: ImuSource::ScaledImu2,
+            gyro_source: ImuSource::ScaledImu2.into(),
             ..Default::default()
         });
         assert!(run(&mut x, AUTOPILOT, raw_imu()).is_empty());
@@ -420,7 +389,7 @@ mod tests {
     #[test]
     fn attitude_as_gyro_source_takes_accelerations_from_raw_imu() {
         let mut x = Extractor::new(ExtractConfig {
-            gyro_source: ImuSource::Attitude,
+            gyro_source: ImuSource::Attitude.into(),
             ..Default::default()
         });
         let out = run(&mut x, AUTOPILOT, attitude(1000, 0.1, 0.7));
@@ -434,7 +403,7 @@ mod tests {
     #[test]
     fn highres_imu_is_already_si_and_unix_stamps_are_refused() {
         let mut x = Extractor::new(ExtractConfig {
-            gyro_source: ImuSource::HighresImu,
+            gyro_source: ImuSource::HighresImu.into(),
             ..Default::default()
         });
         let hr = |t| {
@@ -510,7 +479,7 @@ mod tests {
     #[test]
     fn a_nan_field_rejects_its_reading_only() {
         let mut x = Extractor::new(ExtractConfig {
-            gyro_source: ImuSource::Attitude,
+            gyro_source: ImuSource::Attitude.into(),
             ..Default::default()
         });
         let out = run(&mut x, AUTOPILOT, attitude(1000, f32::NAN, 0.1));
@@ -546,14 +515,60 @@ mod tests {
     }
 
     #[test]
-    fn imu_sources_parse_from_their_names() {
-        for s in ImuSource::ALL {
-            assert_eq!(s.name().parse::<ImuSource>().unwrap(), s);
+    fn auto_reads_whichever_imu_streams_and_not_one_with_unix_stamps() {
+        use mavlink::dialects::ardupilotmega::SCALED_IMU_DATA;
+        let mut x = Extractor::new(ExtractConfig::default());
+        assert_eq!(x.config().gyro_source, GyroSource::Auto);
+        assert_eq!(x.stats().imu_source, None);
+        let scaled = |ms| {
+            MavMessage::SCALED_IMU(SCALED_IMU_DATA {
+                time_boot_ms: ms,
+                xgyro: 100,
+                zacc: -1000,
+                ..Default::default()
+            })
+        };
+        // RAW_IMU stamped with Unix time: the extractor could not use it.
+        let unix_raw = |ms: u64| {
+            MavMessage::RAW_IMU(RAW_IMU_DATA {
+                time_usec: 1_700_000_000_000_000 + ms * 1000,
+                ..Default::default()
+            })
+        };
+        let mut used = Vec::new();
+        for ms in (5000..7000).step_by(100) {
+            assert!(run(&mut x, AUTOPILOT, unix_raw(ms as u64)).is_empty());
+            let out = run(&mut x, AUTOPILOT, scaled(ms));
+            if !out.is_empty() {
+                assert_eq!(out.len(), 2);
+                assert!(matches!(out[0].reading, Reading::Gyro(g) if (g[0] - 0.1).abs() < 1e-7));
+                assert!(
+                    matches!(out[1].reading, Reading::Accel(a) if (a[2] + 9.80665).abs() < 1e-5)
+                );
+                used.push(out[0].t_s);
+            }
         }
-        assert_eq!(
-            "SCALED_IMU2".parse::<ImuSource>().unwrap(),
-            ImuSource::ScaledImu2
-        );
-        assert!("gyro".parse::<ImuSource>().is_err());
+        // SCALED_IMU from 1 s after the first (RAW_IMU might have come).
+        assert_eq!(used.first(), Some(&6.0));
+        assert_eq!(used.len(), 10);
+        assert_eq!(x.stats().imu_source, Some(ImuSource::ScaledImu));
+        assert_eq!(x.stats().imu_switches, 1);
+        assert_eq!(x.stats().unix_time, 0, "an unused message is not rejected");
+
+        // HIGHRES_IMU alone is read too, already SI.
+        let mut x = Extractor::new(ExtractConfig::default());
+        let hr = |us| {
+            MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {
+                time_usec: us,
+                xgyro: 0.25,
+                zacc: -9.81,
+                ..Default::default()
+            })
+        };
+        let n: usize = (0..30u64)
+            .map(|k| run(&mut x, AUTOPILOT, hr(3_000_000 + k * 50_000)).len())
+            .sum();
+        assert_eq!(n, 2 * 10, "1.0 to 1.45 s after the first");
+        assert_eq!(x.stats().imu_source, Some(ImuSource::HighresImu));
     }
 }

@@ -3,6 +3,8 @@
 //!
 //! - [`extract`]: MAVLink message → [`observation::Observation`]s (SI units,
 //!   seconds since boot); `logs::dataflash_extract` does the same for DataFlash.
+//!   [`imu_source`] names where the rates come from; [`imu_choice`] picks the
+//!   IMU message with `gyro_source = auto`.
 //! - [`resample`]: observations → one 16-variable sample per fixed tick of the
 //!   vehicle clock, gaps marked, yaw unwrapped, angular accelerations derived.
 //! - [`window`]: the last 100 samples, as the model sees them.
@@ -10,6 +12,8 @@
 pub mod arming;
 pub mod config;
 pub mod extract;
+pub mod imu_choice;
+pub mod imu_source;
 pub mod observation;
 pub mod pipeline;
 pub mod resample;

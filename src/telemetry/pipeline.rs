@@ -23,7 +23,7 @@ use mavlink::MavHeader;
 
 use super::extract::{ExtractConfig, Extractor};
 use super::observation::Observation;
-use super::resample::{ResampleConfig, ResampleConfigError, Resampler, Tick};
+use super::resample::{Group, ResampleConfig, ResampleConfigError, Resampler, Tick};
 
 #[derive(Debug, Clone)]
 pub struct Pipeline {
@@ -47,7 +47,15 @@ impl Pipeline {
 
     /// Take one message; then [`Self::poll`] for the ticks it completed.
     pub fn push(&mut self, header: &MavHeader, msg: &MavMessage) {
+        let before = self.extractor.stats().imu_source;
         self.extractor.push(header, msg, &mut self.scratch);
+        // `auto` went over to another IMU (not its first choice): its
+        // readings start afresh, before this message's are taken.
+        let now = self.extractor.stats().imu_source;
+        if before.is_some() && now != before {
+            self.resampler.sensor_changed(Group::Gyro);
+            self.resampler.sensor_changed(Group::Accel);
+        }
         for obs in self.scratch.drain(..) {
             self.resampler.push(obs);
         }

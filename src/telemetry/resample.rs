@@ -235,6 +235,8 @@ pub struct Resampler {
     /// The previous tick's sample and whether it was bracketed, for the
     /// derivative and the validity of the next one.
     prev: Option<(Sample, bool)>,
+    /// A group's sensor changed since the last tick ([`Self::sensor_changed`]).
+    sensor_changed: bool,
 }
 
 impl Resampler {
@@ -248,6 +250,7 @@ impl Resampler {
             next_tick: None,
             last_yaw: None,
             prev: None,
+            sensor_changed: false,
         })
     }
 
@@ -266,6 +269,15 @@ impl Resampler {
             .into_iter()
             .filter(|&g| self.streams[g as usize].is_empty())
             .collect()
+    }
+
+    /// The next observations of `group` come from another sensor (another
+    /// IMU): forget the group's earlier ones, so that no tick interpolates
+    /// across the change, and mark the next tick invalid, so that no window
+    /// holds a step between two sensors' biases. Counted as a gap.
+    pub fn sensor_changed(&mut self, group: Group) {
+        self.streams[group as usize].clear();
+        self.sensor_changed = true;
     }
 
     pub fn push(&mut self, obs: Observation) {
@@ -358,6 +370,7 @@ impl Resampler {
             bracketed &= ok;
         }
         self.next_tick = Some(k + 1);
+        bracketed &= !std::mem::take(&mut self.sensor_changed);
 
         let mut sample = [0f32; N_VARS];
         for g in Group::ALL {
@@ -406,6 +419,7 @@ impl Resampler {
         self.next_tick = None;
         self.last_yaw = None;
         self.prev = None;
+        self.sensor_changed = false;
     }
 
     /// Before the first tick, keep of each group only what the first tick can
@@ -710,5 +724,32 @@ mod tests {
         })
         .is_some());
         assert!(bad(ResampleConfig { rate_hz: 50.0, ..d }).is_none());
+    }
+
+    #[test]
+    fn a_changed_sensor_is_never_interpolated_across_and_breaks_the_run() {
+        let mut r = resampler();
+        // 20 Hz; the gyro reads 1 from one IMU, then 2 from another from 5.025 s.
+        let mut ticks = run(&mut r, (0..100).flat_map(|i| all(i as f64 * 0.05, 1.0)));
+        r.sensor_changed(Group::Gyro);
+        let after = (100..200).flat_map(|i| {
+            let t = i as f64 * 0.05 + 0.025;
+            let mut o = all(t, 1.0);
+            o[2] = obs(t, Reading::Gyro([2.0; 3]));
+            o
+        });
+        ticks.extend(run(&mut r, after));
+        let roll_rate = |t: &Tick| t.sample[Var::RollRate.index()];
+        assert!(ticks
+            .iter()
+            .all(|t| roll_rate(t) == 1.0 || roll_rate(t) == 2.0));
+        let first_new = ticks.iter().position(|t| roll_rate(t) == 2.0).unwrap();
+        assert!(ticks[first_new - 1].valid, "the old sensor's last tick");
+        assert!(!ticks[first_new].valid && !ticks[first_new + 1].valid);
+        assert!(ticks[first_new + 2..].iter().all(|t| t.valid));
+        assert_eq!(r.stats().gaps, 1);
+        // Time goes on without a hole.
+        let dt: Vec<f64> = ticks.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
+        assert!(dt.iter().all(|d| (d - 0.1).abs() < 1e-9), "{dt:?}");
     }
 }
