@@ -138,6 +138,7 @@ async fn diagnosed_with_only(imu: ImuSource, seed: u64, want_id: i32, dir_name: 
         .unwrap_or_else(|| panic!("{imu}: no diagnosis in {texts:?}"));
     // The window fills in the 10 s after arming (the disarmed ticks are idle).
     let late = t_fault - (armed + WINDOW_S);
+    eprintln!("{imu}: DRIFT raised {late:.2} s after the first full window");
     assert!(
         late <= DIAGNOSED_WITHIN_S,
         "{imu}: diagnosed {late:.1} s after the first full window"
@@ -264,6 +265,12 @@ async fn raw_imu_stopping_mid_flight_hands_over_to_scaled_imu() {
         ..f.clone()
     };
     write_tlog(&tlog, &handed);
+    let (ok, out, err) = uavdiag(&["inspect", tlog.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("gyro source auto (SCALED_IMU at the end; 1 switch)"),
+        "{out}"
+    );
     let (_, report) = import_file(&tlog, &ImportConfig::default()).unwrap();
     let x = report.extract.unwrap();
     assert_eq!(

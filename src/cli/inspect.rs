@@ -105,7 +105,7 @@ pub fn run_cli(args: InspectArgs) -> anyhow::Result<()> {
 }
 
 /// The gyro source setting, and with `auto` what it read: `auto
-/// (SCALED_IMU)`, `auto (RAW_IMU at the end; 2 switches)`, `auto (no IMU
+/// (SCALED_IMU)`, `auto (SCALED_IMU at the end; 1 switch)`, `auto (no IMU
 /// message)`.
 pub fn gyro_source_text(setting: GyroSource, x: &ExtractStats) -> String {
     match (setting, x.imu_source) {
@@ -114,11 +114,11 @@ pub fn gyro_source_text(setting: GyroSource, x: &ExtractStats) -> String {
         (GyroSource::Auto, Some(s)) if x.imu_switches <= 1 => {
             format!("auto ({})", s.gyro_message())
         }
-        (GyroSource::Auto, Some(s)) => format!(
-            "auto ({} at the end; {} switches)",
-            s.gyro_message(),
-            x.imu_switches - 1
-        ),
+        (GyroSource::Auto, Some(s)) => {
+            let n = x.imu_switches - 1;
+            let plural = if n == 1 { "" } else { "es" };
+            format!("auto ({} at the end; {n} switch{plural})", s.gyro_message())
+        }
     }
 }
 
