@@ -9,9 +9,9 @@
 
 mod common;
 
-use std::process::Command;
 use std::time::Duration;
 
+use common::cli::uavdiag;
 use common::e2e::*;
 use uavdiag::classes::FaultClass;
 use uavdiag::cli::diagnose::{diagnose_ticks, tick_times, LogTick};
@@ -25,18 +25,6 @@ use uavdiag::telemetry::resample::Tick;
 use uavdiag::training::dataset::{Dataset, Example, FlightCopy};
 use uavdiag::training::train::{train, TrainConfig};
 use uavdiag::variables::Var;
-
-fn uavdiag(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_uavdiag"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn offline_and_live_announce_the_same_diagnoses() {

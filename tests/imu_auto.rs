@@ -8,9 +8,9 @@
 
 mod common;
 
-use std::process::Command;
 use std::time::Duration;
 
+use common::cli::uavdiag;
 use common::e2e::*;
 use mavlink::dialects::ardupilotmega::MavMessage;
 use uavdiag::classes::FaultClass;
@@ -25,18 +25,6 @@ const SPEED: f64 = 4.0;
 const DIAGNOSED_WITHIN_S: f64 = 15.0;
 /// The window: 100 samples at 10 Hz.
 const WINDOW_S: f64 = 10.0;
-
-fn uavdiag(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_uavdiag"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 /// A hover with take-off whose IMU streams are `rates`' (25 Hz each).
 fn flight(seed: u64, rates: StreamRates) -> SimFlight {

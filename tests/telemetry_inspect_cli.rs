@@ -2,21 +2,10 @@
 
 mod common;
 
-use std::process::Command;
-
 use common::data::real;
 
 fn inspect(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_uavdiag"))
-        .arg("inspect")
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    common::cli::uavdiag(&[&["inspect"], args].concat())
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! The one test-support module of the integration tests (`mod common;` in a
 //! test file). Each test binary uses a different subset.
 //!
-//! - [`mavlink`]: frames encoded and decoded on the test's side;
+//! - [`cli`]: the built binary run to completion; [`mavlink`]: frames encoded and decoded on the test's side;
 //!   [`net`]: free loopback ports; [`tempdir`]: a directory removed at drop;
 //!   [`data`]: where the real logs are; [`model`]: random models and
 //!   flight-like windows.
@@ -11,6 +11,7 @@
 //!   [`plot`]: a synthetic flight and PNGs read back.
 #![allow(dead_code, unused_imports)]
 
+pub mod cli;
 pub mod daemon;
 pub mod data;
 pub mod e2e;

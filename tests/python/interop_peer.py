@@ -40,7 +40,7 @@ ONBOARD_COMPUTER_STATUS_ID = 390
 PREFIX = "uavdiag: "
 NAMED_INTS = {
     "diag_state", "diag_cls", "diag_var", "st_state", "st_fill", "st_len",
-    "st_corrupt", "st_lost", "st_foreign", "st_nan", "st_gaps", "st_clkrst",
+    "st_imu", "st_corrupt", "st_lost", "st_foreign", "st_nan", "st_gaps", "st_clkrst",
     "st_reconn", "st_dropped", "st_infer", "st_skipped", "st_inf_err", "st_uptime",
 }
 NAMED_FLOATS = {
