@@ -16,25 +16,30 @@
 //! - Our identity: component `component_id` (191) of the autopilot's system,
 //!   learnt from its HEARTBEAT or fixed by configuration.
 
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
-use mavlink::error::MessageReadError;
-use mavlink::{AsyncConnectable, AsyncMavConnection, MavHeader, MavlinkVersion, TcpConfig};
-use tokio::sync::{mpsc, watch};
-use tokio::task::JoinHandle;
-use tracing::{debug, info, warn};
+use mavlink::error::MessageWriteError;
+use mavlink::{AsyncMavConnection, MavHeader};
+use tokio::sync::mpsc;
+use tracing::{info, warn};
 
+pub mod backoff;
 pub mod config;
+pub mod counters;
 pub mod endpoint;
+pub mod supervisor;
+pub mod transport;
 
+pub use backoff::Backoff;
 pub use config::{LinkConfig, SystemId};
 pub use endpoint::{check_url, Endpoint};
+pub use transport::Connection;
 
-/// The crate's async connection with our dialect.
-pub type Connection = mavlink::AsyncConnection<MavMessage>;
+use counters::{Counter, LinkCounters};
+use supervisor::{LinkSide, LinkTask, Settings};
+use transport::Transport;
 
 /// Outgoing messages waiting for the link.
 pub const OUT_QUEUE: usize = 256;
@@ -166,43 +171,6 @@ impl SequenceGaps {
     }
 }
 
-/// Exponential backoff between reconnection attempts.
-#[derive(Debug, Clone)]
-pub struct Backoff {
-    min: Duration,
-    max: Duration,
-    next: Duration,
-}
-
-impl Backoff {
-    pub fn new(min: Duration, max: Duration) -> Backoff {
-        let max = max.max(min);
-        Backoff {
-            min,
-            max,
-            next: min,
-        }
-    }
-
-    pub fn from_config(cfg: &LinkConfig) -> Backoff {
-        Backoff::new(
-            Duration::from_secs_f64(cfg.reconnect_min_s),
-            Duration::from_secs_f64(cfg.reconnect_max_s),
-        )
-    }
-
-    /// The delay to wait now; the next one doubles, up to the maximum.
-    pub fn next_delay(&mut self) -> Duration {
-        let d = self.next;
-        self.next = (self.next * 2).min(self.max);
-        d
-    }
-
-    pub fn reset(&mut self) {
-        self.next = self.min;
-    }
-}
-
 /// Counters of the link, as last read.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LinkStats {
@@ -238,56 +206,36 @@ impl LinkStats {
     }
 }
 
-#[derive(Debug, Default)]
-struct Counter(AtomicU64);
-
-impl Counter {
-    fn inc(&self) {
-        self.add(1);
-    }
-    fn add(&self, n: u64) {
-        self.0.fetch_add(n, Ordering::Relaxed);
-    }
-    fn get(&self) -> u64 {
-        self.0.load(Ordering::Relaxed)
-    }
-}
-
+/// The supervisor's counters and the daemon's own.
 #[derive(Debug, Default)]
 struct Counters {
-    received: Counter,
+    link: LinkCounters,
     from_autopilot: Counter,
-    corrupt_frames: Counter,
     lost_frames: Counter,
     foreign_messages: Counter,
     own_echoes: Counter,
-    sent: Counter,
-    dropped_no_peer: Counter,
     dropped_no_identity: Counter,
-    dropped_link_down: Counter,
     dropped_queue_full: Counter,
-    send_errors: Counter,
-    connects: Counter,
-    reconnects: Counter,
 }
 
 impl Counters {
     fn snapshot(&self) -> LinkStats {
+        let l = &self.link;
         LinkStats {
-            received: self.received.get(),
+            received: l.received.get(),
             from_autopilot: self.from_autopilot.get(),
-            corrupt_frames: self.corrupt_frames.get(),
+            corrupt_frames: l.corrupt_frames.get(),
             lost_frames: self.lost_frames.get(),
             foreign_messages: self.foreign_messages.get(),
             own_echoes: self.own_echoes.get(),
-            sent: self.sent.get(),
-            dropped_no_peer: self.dropped_no_peer.get(),
+            sent: l.sent.get(),
+            dropped_no_peer: l.dropped_no_peer.get(),
             dropped_no_identity: self.dropped_no_identity.get(),
-            dropped_link_down: self.dropped_link_down.get(),
+            dropped_link_down: l.dropped_link_down.get(),
             dropped_queue_full: self.dropped_queue_full.get(),
-            send_errors: self.send_errors.get(),
-            connects: self.connects.get(),
-            reconnects: self.reconnects.get(),
+            send_errors: l.send_errors.get(),
+            connects: l.connects.get(),
+            reconnects: l.reconnects.get(),
         }
     }
 }
@@ -303,29 +251,6 @@ impl Shared {
     fn state(&self) -> MutexGuard<'_, (Identity, SequenceGaps)> {
         // A panic elsewhere cannot leave the identity half-written: keep going.
         self.state.lock().unwrap_or_else(|e| e.into_inner())
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Transport {
-    UdpIn,
-    UdpOut,
-    Stream,
-}
-
-impl Transport {
-    fn of(url: &str) -> Transport {
-        if url.starts_with("udpin:") {
-            Transport::UdpIn
-        } else if url.starts_with("udpout:") {
-            Transport::UdpOut
-        } else {
-            Transport::Stream
-        }
-    }
-
-    fn is_udp(self) -> bool {
-        self != Transport::Stream
     }
 }
 
@@ -353,7 +278,7 @@ impl LinkSender {
                 false
             }
             Err(mpsc::error::TrySendError::Closed(_)) => {
-                self.shared.counters.dropped_link_down.inc();
+                self.shared.counters.link.dropped_link_down.inc();
                 false
             }
         }
@@ -371,8 +296,7 @@ pub struct Link {
     events: mpsc::Receiver<LinkEvent>,
     sender: LinkSender,
     shared: Arc<Shared>,
-    stop: watch::Sender<bool>,
-    task: Option<JoinHandle<()>>,
+    task: LinkTask,
 }
 
 impl Link {
@@ -380,24 +304,28 @@ impl Link {
     /// background and keeps reconnecting; only a malformed connection string
     /// is an error here.
     pub fn open(cfg: &LinkConfig) -> Result<Link, LinkError> {
-        check_url(&cfg.url).map_err(LinkError::BadUrl)?;
+        let endpoint = Endpoint::parse(&cfg.url).map_err(LinkError::BadUrl)?;
+        let auto_id = cfg.system_id == SystemId::Auto;
+        let settings = Settings {
+            backoff: Backoff::from_config(cfg),
+            send_timeout: Some(SEND_TIMEOUT),
+            flush_timeout: FLUSH_TIMEOUT,
+            silence_warning: (auto_id && matches!(endpoint, Endpoint::UdpOut(_)))
+                .then_some(SILENT_UDPOUT_WARNING),
+        };
         let shared = Arc::new(Shared {
             counters: Counters::default(),
             state: Mutex::new((Identity::new(cfg), SequenceGaps::default())),
         });
         let (out_tx, out_rx) = mpsc::channel(OUT_QUEUE);
         let (ev_tx, ev_rx) = mpsc::channel(EVENT_QUEUE);
-        let (stop_tx, stop_rx) = watch::channel(false);
-        let task = tokio::spawn(supervise(Supervisor {
-            url: cfg.url.clone(),
-            transport: Transport::of(&cfg.url),
-            auto_id: cfg.system_id == SystemId::Auto,
-            backoff: Backoff::from_config(cfg),
+        let side = Arc::new(DaemonSide {
             shared: shared.clone(),
             events: ev_tx,
-            out: out_rx,
-            stop: stop_rx,
-        }));
+        });
+        // A tcpin or udpin socket is bound on the first attempt (retried
+        // with the backoff while the port is taken) and kept from then on.
+        let task = supervisor::spawn(Transport::new(endpoint), settings, side, out_rx);
         Ok(Link {
             events: ev_rx,
             sender: LinkSender {
@@ -405,8 +333,7 @@ impl Link {
                 shared: shared.clone(),
             },
             shared,
-            stop: stop_tx,
-            task: Some(task),
+            task,
         })
     }
 
@@ -439,297 +366,96 @@ impl Link {
     }
 
     /// Sends what is queued (for at most [`FLUSH_TIMEOUT`]) and stops.
-    pub async fn close(mut self) {
-        let _ = self.stop.send(true);
-        if let Some(task) = self.task.take() {
-            let _ = task.await;
-        }
+    pub async fn close(self) {
+        self.task.close().await;
     }
 }
 
-impl Drop for Link {
-    fn drop(&mut self) {
-        if let Some(task) = self.task.take() {
-            task.abort();
-        }
-    }
-}
-
-struct Supervisor {
-    url: String,
-    transport: Transport,
-    auto_id: bool,
-    backoff: Backoff,
+/// The daemon's end: messages go out with our header once our identity is
+/// known; frames come in classified by origin, as events.
+struct DaemonSide {
     shared: Arc<Shared>,
     events: mpsc::Sender<LinkEvent>,
-    out: mpsc::Receiver<MavMessage>,
-    stop: watch::Receiver<bool>,
 }
 
-/// Why the supervisor's wait ended.
-enum Wake<T> {
-    Done(T),
-    Stop,
-}
+impl LinkSide for DaemonSide {
+    type Out = MavMessage;
 
-impl Supervisor {
-    /// Awaits `fut`, dropping (and counting) outgoing messages meanwhile.
-    async fn while_down<F: std::future::Future>(&mut self, fut: F) -> Wake<F::Output> {
-        tokio::pin!(fut);
-        loop {
-            tokio::select! {
-                r = &mut fut => return Wake::Done(r),
-                m = self.out.recv() => match m {
-                    Some(_) => self.shared.counters.dropped_link_down.inc(),
-                    None => return Wake::Stop,
-                },
-                _ = self.stop.changed() => return Wake::Stop,
-            }
-        }
+    fn counters(&self) -> &LinkCounters {
+        &self.shared.counters.link
     }
 
-    async fn write(&self, conn: &Connection, msg: &MavMessage) -> Result<(), String> {
-        let c = &self.shared.counters;
+    async fn send(
+        &self,
+        conn: &Connection,
+        msg: &MavMessage,
+    ) -> Option<Result<usize, MessageWriteError>> {
         let Some(header) = self.shared.state().0.our_header() else {
-            c.dropped_no_identity.inc();
-            return Ok(());
+            self.shared.counters.dropped_no_identity.inc();
+            return None;
         };
-        match tokio::time::timeout(SEND_TIMEOUT, conn.send(&header, msg)).await {
-            // The crate sends nothing (and returns 0) while udpin has no peer.
-            Ok(Ok(0)) => c.dropped_no_peer.inc(),
-            Ok(Ok(_)) => c.sent.inc(),
-            Ok(Err(e)) => {
-                c.send_errors.inc();
-                if !self.transport.is_udp() {
-                    return Err(format!("send failed: {e}"));
-                }
-                debug!("udp send failed: {e}");
-            }
-            Err(_) => {
-                c.send_errors.inc();
-                return Err(format!("send blocked for {SEND_TIMEOUT:?}"));
-            }
-        }
-        Ok(())
+        Some(conn.send(&header, msg).await)
     }
 
-    async fn flush(&mut self, conn: &Connection) {
-        let deadline = tokio::time::Instant::now() + FLUSH_TIMEOUT;
-        while let Ok(m) = self.out.try_recv() {
-            if tokio::time::Instant::now() >= deadline {
-                self.shared.counters.dropped_link_down.inc();
-                continue;
+    async fn frame(&self, header: MavHeader, message: MavMessage) -> bool {
+        let c = &self.shared.counters;
+        let (origin, learnt) = {
+            let mut st = self.shared.state();
+            let (origin, learnt) = st.0.classify(&header, &message);
+            if origin == Origin::Autopilot {
+                c.lost_frames.add(st.1.observe(header.sequence));
             }
-            let _ = self.write(conn, &m).await;
+            (origin, learnt)
+        };
+        match origin {
+            Origin::Autopilot => c.from_autopilot.inc(),
+            Origin::Other => c.foreign_messages.inc(),
+            Origin::Own => {
+                c.own_echoes.inc();
+                return true;
+            }
         }
+        if learnt {
+            let system_id = u8::try_from(header.system_id).unwrap_or(0);
+            info!(
+                "autopilot found: system {system_id}, component {}",
+                header.component_id
+            );
+            let ev = LinkEvent::AutopilotFound {
+                system_id,
+                component_id: header.component_id,
+            };
+            if self.events.send(ev).await.is_err() {
+                return false;
+            }
+        }
+        let ev = LinkEvent::Message {
+            header,
+            message: Box::new(message),
+            origin,
+        };
+        self.events.send(ev).await.is_ok()
     }
-}
 
-async fn supervise(mut s: Supervisor) {
-    let mut connected_before = false;
-    let mut failures = 0u32;
-    loop {
-        let url = s.url.clone();
-        let opened = match s.while_down(connect(&url)).await {
-            Wake::Done(r) => r,
-            Wake::Stop => return,
-        };
-        let mut conn = match opened {
-            Ok(c) => c,
-            Err(e) => {
-                failures += 1;
-                let delay = s.backoff.next_delay();
-                if failures == 1 {
-                    warn!("cannot open {}: {e}; retrying", s.url);
-                } else {
-                    debug!("cannot open {} (attempt {failures}): {e}", s.url);
-                }
-                match s.while_down(tokio::time::sleep(delay)).await {
-                    Wake::Done(()) => continue,
-                    Wake::Stop => return,
-                }
-            }
-        };
-        failures = 0;
-        conn.set_protocol_version(MavlinkVersion::V2);
-        // Send MAVLink 2, but still hear an autopilot that speaks 1.
-        conn.set_allow_recv_any_version(true);
-        let conn = Arc::new(conn);
-        s.backoff.reset();
-        s.shared.counters.connects.inc();
-        if connected_before {
-            s.shared.counters.reconnects.inc();
-        }
-        connected_before = true;
-        s.shared.state().1.reset();
-        info!("link open: {}", s.url);
-        if s.events.send(LinkEvent::Connected).await.is_err() {
-            return;
-        }
-        let mut reader = tokio::spawn(read_loop(
-            conn.clone(),
-            s.transport,
-            s.auto_id,
-            s.shared.clone(),
-            s.events.clone(),
-        ));
-        // However the supervisor ends (returned, aborted), the reader goes too
-        // and the socket is released.
-        let _reader_guard = AbortOnDrop(reader.abort_handle());
-        let reason = loop {
-            tokio::select! {
-                r = &mut reader => break r.unwrap_or_else(|e| format!("reader failed: {e}")),
-                m = s.out.recv() => match m {
-                    Some(m) => {
-                        if let Err(reason) = s.write(&conn, &m).await {
-                            break reason;
-                        }
-                    }
-                    None => return,
-                },
-                _ = s.stop.changed() => {
-                    s.flush(&conn).await;
-                    return;
-                }
-            }
-        };
-        warn!("link lost ({}): {reason}", s.url);
-        if s.events
+    async fn connected(&self) -> bool {
+        // A new connection starts a new sequence: no false losses.
+        self.shared.state().1.reset();
+        self.events.send(LinkEvent::Connected).await.is_ok()
+    }
+
+    async fn lost(&self, reason: String) -> bool {
+        self.events
             .send(LinkEvent::Disconnected { reason })
             .await
-            .is_err()
-        {
-            return;
-        }
-        let delay = s.backoff.next_delay();
-        if let Wake::Stop = s.while_down(tokio::time::sleep(delay)).await {
-            return;
-        }
+            .is_ok()
     }
-}
 
-/// Opens the transport. TCP goes through a socket of ours with Nagle's
-/// algorithm off (TCP_NODELAY), which the crate leaves on: a report is a
-/// burst of small messages, and with Nagle every one after the first waits
-/// for the peer's ACK — up to its delayed-ACK time (40 ms on Linux) or its
-/// next packet (measured by `benches/daemon_latency.rs`: about half the
-/// autopilot's message interval on loopback).
-async fn connect(url: &str) -> std::io::Result<Connection> {
-    let stream = if let Some(addr) = url.strip_prefix("tcpout:") {
-        tokio::net::TcpStream::connect(addr).await?
-    } else if let Some(addr) = url.strip_prefix("tcpin:") {
-        // As the crate does: one client per listening attempt.
-        let listener = tokio::net::TcpListener::bind(addr).await?;
-        listener.accept().await?.0
-    } else {
-        return mavlink::connect_async::<MavMessage>(url).await;
-    };
-    stream.set_nodelay(true)?;
-    TcpConfig::from_stream(stream.into_std()?)?
-        .connect_async::<MavMessage>()
-        .await
-}
-
-struct AbortOnDrop(tokio::task::AbortHandle);
-
-impl Drop for AbortOnDrop {
-    fn drop(&mut self) {
-        self.0.abort();
-    }
-}
-
-/// Reads until the transport fails; returns why.
-async fn read_loop(
-    conn: Arc<Connection>,
-    transport: Transport,
-    auto_id: bool,
-    shared: Arc<Shared>,
-    events: mpsc::Sender<LinkEvent>,
-) -> String {
-    let c = &shared.counters;
-    let mut heard = false;
-    loop {
-        let r = if !heard && transport == Transport::UdpOut && auto_id {
-            // try_recv is cancel-safe: a partial frame stays buffered.
-            match tokio::time::timeout(SILENT_UDPOUT_WARNING, conn.try_recv()).await {
-                Ok(r) => r,
-                Err(_) => {
-                    warn!(
-                        "nothing received on udpout after {SILENT_UDPOUT_WARNING:?}; with \
-                         link.system_id = \"auto\" uavdiag waits for the autopilot to speak first. \
-                         If the peer waits for us, set link.system_id to the vehicle's id"
-                    );
-                    heard = true;
-                    continue;
-                }
-            }
-        } else {
-            conn.try_recv().await
-        };
-        match r {
-            Ok((header, message)) => {
-                heard = true;
-                c.received.inc();
-                let (origin, learnt) = {
-                    let mut st = shared.state();
-                    let (origin, learnt) = st.0.classify(&header, &message);
-                    if origin == Origin::Autopilot {
-                        c.lost_frames.add(st.1.observe(header.sequence));
-                    }
-                    (origin, learnt)
-                };
-                match origin {
-                    Origin::Autopilot => c.from_autopilot.inc(),
-                    Origin::Other => c.foreign_messages.inc(),
-                    Origin::Own => {
-                        c.own_echoes.inc();
-                        continue;
-                    }
-                }
-                if learnt {
-                    let system_id = u8::try_from(header.system_id).unwrap_or(0);
-                    info!(
-                        "autopilot found: system {system_id}, component {}",
-                        header.component_id
-                    );
-                    let ev = LinkEvent::AutopilotFound {
-                        system_id,
-                        component_id: header.component_id,
-                    };
-                    if events.send(ev).await.is_err() {
-                        return "closed".into();
-                    }
-                }
-                let ev = LinkEvent::Message {
-                    header,
-                    message: Box::new(message),
-                    origin,
-                };
-                if events.send(ev).await.is_err() {
-                    return "closed".into();
-                }
-            }
-            Err(MessageReadError::Parse(e)) => {
-                c.corrupt_frames.inc();
-                debug!("undecodable frame: {e}");
-            }
-            Err(MessageReadError::Io(e)) => {
-                use std::io::ErrorKind::*;
-                // A UDP socket survives an empty datagram (read as EOF by the
-                // crate) or an ICMP error from a peer that went away.
-                if transport.is_udp()
-                    && matches!(
-                        e.kind(),
-                        UnexpectedEof | ConnectionRefused | ConnectionReset | Interrupted
-                    )
-                {
-                    debug!("udp receive: {e}");
-                    tokio::time::sleep(Duration::from_millis(5)).await;
-                    continue;
-                }
-                return e.to_string();
-            }
-        }
+    fn silent(&self, after: Duration) {
+        warn!(
+            "nothing received on udpout after {after:?}; with \
+             link.system_id = \"auto\" uavdiag waits for the autopilot to speak first. \
+             If the peer waits for us, set link.system_id to the vehicle's id"
+        );
     }
 }
 
@@ -805,15 +531,6 @@ mod tests {
     }
 
     #[test]
-    fn backoff_doubles_to_the_maximum_and_resets() {
-        let mut b = Backoff::new(Duration::from_millis(100), Duration::from_millis(500));
-        let d: Vec<u128> = (0..5).map(|_| b.next_delay().as_millis()).collect();
-        assert_eq!(d, vec![100, 200, 400, 500, 500]);
-        b.reset();
-        assert_eq!(b.next_delay().as_millis(), 100);
-    }
-
-    #[test]
     fn dropped_outgoing_sums_every_reason() {
         let s = LinkStats {
             dropped_no_peer: 1,
@@ -834,5 +551,84 @@ mod tests {
         };
         let e = Link::open(&cfg).unwrap_err().to_string();
         assert!(e.starts_with("link.url: unknown scheme 'udp'"), "{e}");
+    }
+
+    const WAIT: Duration = Duration::from_secs(5);
+
+    async fn next_event(link: &mut Link, want: impl Fn(&LinkEvent) -> bool) -> LinkEvent {
+        let wait = async {
+            loop {
+                let e = link.recv().await.expect("the link ended");
+                if want(&e) {
+                    return e;
+                }
+            }
+        };
+        tokio::time::timeout(WAIT, wait)
+            .await
+            .expect("no such event")
+    }
+
+    async fn connect_within(port: u16) -> tokio::net::TcpStream {
+        let t0 = tokio::time::Instant::now();
+        loop {
+            match tokio::net::TcpStream::connect(("127.0.0.1", port)).await {
+                Ok(s) => return s,
+                Err(e) => {
+                    assert!(t0.elapsed() < WAIT, "the link does not listen: {e}");
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                }
+            }
+        }
+    }
+
+    #[tokio::test]
+    async fn tcpin_keeps_listening_while_it_backs_off_after_a_client_left() {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let cfg = LinkConfig {
+            url: format!("tcpin:127.0.0.1:{port}"),
+            system_id: SystemId::Fixed(1),
+            reconnect_min_s: 1.0,
+            reconnect_max_s: 1.0,
+            ..LinkConfig::default()
+        };
+        let mut link = Link::open(&cfg).unwrap();
+        let first = connect_within(port).await;
+        next_event(&mut link, |e| *e == LinkEvent::Connected).await;
+        drop(first);
+        next_event(&mut link, |e| matches!(e, LinkEvent::Disconnected { .. })).await;
+        // The link waits 1 s before it accepts again; the port listens all
+        // along, so this client is queued, not refused.
+        let t0 = tokio::time::Instant::now();
+        let mut second = tokio::net::TcpStream::connect(("127.0.0.1", port))
+            .await
+            .expect("the port stopped listening when the client left");
+        next_event(&mut link, |e| *e == LinkEvent::Connected).await;
+        assert!(
+            t0.elapsed() >= Duration::from_millis(500),
+            "no backoff seen"
+        );
+        let mut packet = Vec::new();
+        let hb = heartbeat(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
+        mavlink::write_v2_msg(&mut packet, header(1, 1), &hb).unwrap();
+        tokio::io::AsyncWriteExt::write_all(&mut second, &packet)
+            .await
+            .unwrap();
+        next_event(&mut link, |e| {
+            matches!(
+                e,
+                LinkEvent::Message {
+                    origin: Origin::Autopilot,
+                    ..
+                }
+            )
+        })
+        .await;
+        assert_eq!((link.stats().connects, link.stats().reconnects), (2, 1));
+        link.close().await;
     }
 }

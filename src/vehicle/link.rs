@@ -2,34 +2,35 @@
 //! as given (so a replay is byte-exact and the vehicle chooses its own
 //! sequence numbers) and hands over what it hears.
 //!
-//! Transports are the mavlink crate's. Like ArduPilot SITL, a listening
-//! vehicle waits for its peer: `tcpin` accepts one client at a time and
-//! listens again when it leaves; `udpin` sends to whoever spoke last, so it
-//! can send only after someone spoke first. `udpout`, `tcpout` and `serial`
-//! dial out; a TCP client that cannot connect (or loses its server) retries
-//! with a backoff. While the link is down, packets are dropped and counted,
+//! The link is the daemon's supervisor ([`crate::link::supervisor`]) with
+//! packets for messages. Like ArduPilot SITL, a listening vehicle waits for
+//! its peer: `tcpin` accepts one client at a time on a port bound once, and
+//! accepts the next when it leaves; `udpin` sends to whoever spoke last, so
+//! it can send only after someone spoke first. `udpout`, `tcpout` and
+//! `serial` dial out; a TCP client that cannot connect (or loses its server)
+//! retries with a backoff. TCP has Nagle off, so a replay's bursts go out as
+//! they are paced. While the link is down, packets are dropped and counted,
 //! as a real autopilot's telemetry is; while it is up, sending waits for the
 //! transport, so nothing is lost on our side.
 
 use std::net::SocketAddr;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
 use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::error::MessageReadError;
+use mavlink::error::MessageWriteError;
 use mavlink::{
-    AsyncConnectable, AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV1MessageRaw,
-    MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, TcpConfig, UdpConfig, UdpMode,
+    AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV1MessageRaw, MAVLinkV2MessageRaw, MavHeader,
 };
-use tokio::sync::{mpsc, watch};
-use tokio::task::JoinHandle;
-use tracing::{debug, info, warn};
+use tokio::sync::mpsc;
+use tracing::warn;
 
-use crate::link::endpoint::check_url;
-
-type Connection = mavlink::AsyncConnection<MavMessage>;
+use crate::link::backoff::Backoff;
+use crate::link::counters::LinkCounters;
+use crate::link::endpoint::Endpoint;
+use crate::link::supervisor::{self, LinkSide, LinkTask, Settings};
+use crate::link::transport::{Connection, Transport};
 
 /// Packets waiting to go out.
 const OUT_QUEUE: usize = 1024;
@@ -53,40 +54,17 @@ pub struct VehicleLinkStats {
     pub connects: u64,
 }
 
-#[derive(Debug, Default)]
-struct Counters {
-    sent: AtomicU64,
-    dropped_down: AtomicU64,
-    send_errors: AtomicU64,
-    received: AtomicU64,
-    undecodable: AtomicU64,
-    connects: AtomicU64,
-}
-
-fn inc(c: &AtomicU64) {
-    c.fetch_add(1, Ordering::Relaxed);
-}
-
-impl Counters {
-    fn snapshot(&self) -> VehicleLinkStats {
-        let g = |c: &AtomicU64| c.load(Ordering::Relaxed);
+impl VehicleLinkStats {
+    fn of(c: &LinkCounters) -> VehicleLinkStats {
         VehicleLinkStats {
-            sent: g(&self.sent),
-            dropped_down: g(&self.dropped_down),
-            send_errors: g(&self.send_errors),
-            received: g(&self.received),
-            undecodable: g(&self.undecodable),
-            connects: g(&self.connects),
+            sent: c.sent.get(),
+            dropped_down: c.dropped_link_down.get() + c.dropped_no_peer.get(),
+            send_errors: c.send_errors.get(),
+            received: c.received.get(),
+            undecodable: c.corrupt_frames.get(),
+            connects: c.connects.get(),
         }
     }
-}
-
-enum Endpoint {
-    /// Bound by us, so a port 0 gets a known port.
-    UdpIn(std::net::UdpSocket),
-    TcpIn(std::net::TcpListener),
-    /// udpout, tcpout, serial: the crate dials.
-    Dial(String),
 }
 
 /// Sends packets on the link; cheap to clone.
@@ -111,11 +89,9 @@ pub struct VehicleLink {
     url: String,
     tx: LinkTx,
     incoming: mpsc::Receiver<(MavHeader, MavMessage)>,
-    up: watch::Receiver<bool>,
     local_addr: Option<SocketAddr>,
-    counters: Arc<Counters>,
-    stop: watch::Sender<bool>,
-    task: Option<JoinHandle<()>>,
+    counters: Arc<LinkCounters>,
+    task: LinkTask,
 }
 
 impl VehicleLink {
@@ -123,46 +99,33 @@ impl VehicleLink {
     /// `serial:PATH:BAUD`); listening sockets are bound now (an error here
     /// names the address), connections are made in the background.
     pub async fn open(url: &str) -> anyhow::Result<VehicleLink> {
-        check_url(url).map_err(|e| anyhow::anyhow!("connection {e}"))?;
-        let (scheme, addr) = url.split_once(':').unwrap_or(("", ""));
-        let (endpoint, local_addr) = match scheme {
-            "udpin" => {
-                let s = std::net::UdpSocket::bind(addr)
-                    .with_context(|| format!("{url}: cannot bind {addr}"))?;
-                let local = s.local_addr().ok();
-                (Endpoint::UdpIn(s), local)
-            }
-            "tcpin" => {
-                let l = std::net::TcpListener::bind(addr)
-                    .with_context(|| format!("{url}: cannot listen on {addr}"))?;
-                let local = l.local_addr().ok();
-                (Endpoint::TcpIn(l), local)
-            }
-            _ => (Endpoint::Dial(url.to_string()), None),
-        };
-        let counters = Arc::new(Counters::default());
+        let endpoint = Endpoint::parse(url).map_err(|e| anyhow::anyhow!("connection {e}"))?;
+        let mut transport = Transport::new(endpoint);
+        let local_addr = transport
+            .bind()
+            .await
+            .with_context(|| format!("{url}: cannot bind the listening socket"))?;
+        let counters = Arc::new(LinkCounters::default());
         let (out_tx, out_rx) = mpsc::channel(OUT_QUEUE);
         let (in_tx, in_rx) = mpsc::channel(IN_QUEUE);
-        let (up_tx, up_rx) = watch::channel(false);
-        let (stop_tx, stop_rx) = watch::channel(false);
-        let task = tokio::spawn(supervise(Supervisor {
-            url: url.to_string(),
-            endpoint,
+        let side = Arc::new(PacketSide {
             counters: counters.clone(),
-            out: out_rx,
             incoming: in_tx,
-            up: up_tx,
-            stop: stop_rx,
-        }));
+        });
+        let settings = Settings {
+            backoff: Backoff::new(RETRY_MIN, RETRY_MAX),
+            // While up, sending waits for the transport: nothing is lost on our side.
+            send_timeout: None,
+            flush_timeout: FLUSH_TIMEOUT,
+            silence_warning: None,
+        };
         Ok(VehicleLink {
             url: url.to_string(),
             tx: LinkTx { out: out_tx },
             incoming: in_rx,
-            up: up_rx,
             local_addr,
             counters,
-            stop: stop_tx,
-            task: Some(task),
+            task: supervisor::spawn(transport, settings, side, out_rx),
         })
     }
 
@@ -182,15 +145,16 @@ impl VehicleLink {
     /// Waits until packets can go somewhere: a TCP client or server is
     /// connected, a `udpin` peer has spoken, a dialled link is open.
     pub async fn wait_up(&mut self) -> anyhow::Result<()> {
-        self.up
-            .wait_for(|up| *up)
-            .await
-            .map(|_| ())
-            .map_err(|_| anyhow::anyhow!("{}: the link task ended", self.url))
+        anyhow::ensure!(
+            self.task.wait_up().await,
+            "{}: the link task ended",
+            self.url
+        );
+        Ok(())
     }
 
     pub fn is_up(&self) -> bool {
-        *self.up.borrow()
+        self.task.is_up()
     }
 
     /// The next message heard; None once the link has closed.
@@ -199,232 +163,45 @@ impl VehicleLink {
     }
 
     pub fn stats(&self) -> VehicleLinkStats {
-        self.counters.snapshot()
+        VehicleLinkStats::of(&self.counters)
     }
 
     /// Sends what is queued (for at most 2 s) and closes the connection.
-    pub async fn close(mut self) -> VehicleLinkStats {
-        let _ = self.stop.send(true);
-        if let Some(task) = self.task.take() {
-            let _ = task.await;
-        }
-        self.counters.snapshot()
+    pub async fn close(self) -> VehicleLinkStats {
+        self.task.close().await;
+        VehicleLinkStats::of(&self.counters)
     }
 }
 
-impl Drop for VehicleLink {
-    fn drop(&mut self) {
-        if let Some(task) = self.task.take() {
-            task.abort();
-        }
-    }
-}
-
-struct Supervisor {
-    url: String,
-    endpoint: Endpoint,
-    counters: Arc<Counters>,
-    out: mpsc::Receiver<Vec<u8>>,
+/// The vehicle's end: whole packets out as they are, messages in.
+struct PacketSide {
+    counters: Arc<LinkCounters>,
     incoming: mpsc::Sender<(MavHeader, MavMessage)>,
-    up: watch::Sender<bool>,
-    stop: watch::Receiver<bool>,
 }
 
-enum Wake<T> {
-    Done(T),
-    Stop,
-}
+impl LinkSide for PacketSide {
+    type Out = Vec<u8>;
 
-impl Supervisor {
-    /// Awaits `fut`, dropping (and counting) outgoing packets meanwhile.
-    async fn while_down<F: std::future::Future>(&mut self, fut: F) -> Wake<F::Output> {
-        tokio::pin!(fut);
-        loop {
-            tokio::select! {
-                r = &mut fut => return Wake::Done(r),
-                p = self.out.recv() => match p {
-                    Some(_) => inc(&self.counters.dropped_down),
-                    None => return Wake::Stop,
-                },
-                _ = self.stop.changed() => return Wake::Stop,
-            }
-        }
+    fn counters(&self) -> &LinkCounters {
+        &self.counters
     }
 
-    async fn connect(&mut self) -> std::io::Result<(Connection, bool)> {
-        match &self.endpoint {
-            Endpoint::UdpIn(s) => {
-                let cfg = UdpConfig::from_socket(s.try_clone()?, UdpMode::Udpin)?;
-                // Up once a peer has spoken: before, the crate sends nowhere.
-                Ok((cfg.connect_async::<MavMessage>().await?, false))
-            }
-            Endpoint::TcpIn(l) => {
-                let cfg = TcpConfig::from_listener(l.try_clone()?)?;
-                let fut = cfg.connect_async::<MavMessage>();
-                match self.while_down(fut).await {
-                    Wake::Done(r) => Ok((r?, true)),
-                    Wake::Stop => Err(std::io::ErrorKind::Interrupted.into()),
-                }
-            }
-            Endpoint::Dial(url) => {
-                let url = url.clone();
-                let fut = mavlink::connect_async::<MavMessage>(&url);
-                match self.while_down(fut).await {
-                    Wake::Done(r) => Ok((r?, true)),
-                    Wake::Stop => Err(std::io::ErrorKind::Interrupted.into()),
-                }
-            }
-        }
-    }
-
-    fn is_udp(&self) -> bool {
-        matches!(&self.endpoint, Endpoint::UdpIn(_))
-            || matches!(&self.endpoint, Endpoint::Dial(u) if u.starts_with("udp"))
-    }
-
-    async fn flush(&mut self, conn: &Connection) {
-        let deadline = tokio::time::Instant::now() + FLUSH_TIMEOUT;
-        while let Ok(p) = self.out.try_recv() {
-            if tokio::time::Instant::now() >= deadline {
-                inc(&self.counters.dropped_down);
-                continue;
-            }
-            let _ = self.write(conn, &p).await;
-        }
-    }
-
-    /// Err only when the transport is lost (TCP, serial).
-    async fn write(&self, conn: &Connection, packet: &[u8]) -> Result<(), String> {
+    async fn send(
+        &self,
+        conn: &Connection,
+        packet: &Vec<u8>,
+    ) -> Option<Result<usize, MessageWriteError>> {
         let Some(raw) = to_raw(packet) else {
             // The vehicle only hands over whole packets: a bug, not input.
             warn!("not a MAVLink packet ({} bytes): dropped", packet.len());
-            inc(&self.counters.send_errors);
-            return Ok(());
+            self.counters.send_errors.inc();
+            return None;
         };
-        match conn.send_raw(&raw).await {
-            Ok(0) => inc(&self.counters.dropped_down),
-            Ok(_) => inc(&self.counters.sent),
-            Err(e) => {
-                inc(&self.counters.send_errors);
-                if !self.is_udp() {
-                    return Err(format!("send failed: {e}"));
-                }
-                debug!("udp send failed: {e}");
-            }
-        }
-        Ok(())
+        Some(conn.send_raw(&raw).await)
     }
-}
 
-async fn supervise(mut s: Supervisor) {
-    let mut delay = RETRY_MIN;
-    loop {
-        let (mut conn, up_now) = match s.connect().await {
-            Ok(c) => c,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => return,
-            Err(e) => {
-                if delay == RETRY_MIN {
-                    warn!("{}: {e}; retrying", s.url);
-                } else {
-                    debug!("{}: {e}; retrying", s.url);
-                }
-                if let Wake::Stop = s.while_down(tokio::time::sleep(delay)).await {
-                    return;
-                }
-                delay = (delay * 2).min(RETRY_MAX);
-                continue;
-            }
-        };
-        delay = RETRY_MIN;
-        conn.set_protocol_version(MavlinkVersion::V2);
-        conn.set_allow_recv_any_version(true);
-        let conn = Arc::new(conn);
-        inc(&s.counters.connects);
-        info!("{}: link open", s.url);
-        if up_now {
-            let _ = s.up.send(true);
-        }
-        let mut reader = tokio::spawn(read_loop(
-            conn.clone(),
-            s.is_udp(),
-            s.counters.clone(),
-            s.incoming.clone(),
-            s.up.clone(),
-        ));
-        let reason = loop {
-            tokio::select! {
-                r = &mut reader => break r.unwrap_or_else(|e| format!("reader failed: {e}")),
-                p = s.out.recv() => match p {
-                    Some(p) => {
-                        // Before a udpin peer is known the crate sends nowhere.
-                        if !*s.up.borrow() {
-                            inc(&s.counters.dropped_down);
-                            continue;
-                        }
-                        if let Err(reason) = s.write(&conn, &p).await {
-                            break reason;
-                        }
-                    }
-                    None => {
-                        reader.abort();
-                        return;
-                    }
-                },
-                _ = s.stop.changed() => {
-                    s.flush(&conn).await;
-                    reader.abort();
-                    return;
-                }
-            }
-        };
-        reader.abort();
-        let _ = s.up.send(false);
-        warn!("{}: link lost ({reason}); reconnecting", s.url);
-        if let Wake::Stop = s.while_down(tokio::time::sleep(RETRY_MIN)).await {
-            return;
-        }
-    }
-}
-
-async fn read_loop(
-    conn: Arc<Connection>,
-    udp: bool,
-    counters: Arc<Counters>,
-    incoming: mpsc::Sender<(MavHeader, MavMessage)>,
-    up: watch::Sender<bool>,
-) -> String {
-    loop {
-        match conn.try_recv().await {
-            Ok(m) => {
-                inc(&counters.received);
-                // A udpin peer is known from its first packet on.
-                if !*up.borrow() {
-                    let _ = up.send(true);
-                }
-                if incoming.send(m).await.is_err() {
-                    return "closed".into();
-                }
-            }
-            Err(MessageReadError::Parse(e)) => {
-                inc(&counters.undecodable);
-                debug!("undecodable frame: {e}");
-            }
-            Err(MessageReadError::Io(e)) => {
-                use std::io::ErrorKind::*;
-                if udp
-                    && matches!(
-                        e.kind(),
-                        UnexpectedEof | ConnectionRefused | ConnectionReset | Interrupted
-                    )
-                {
-                    // An ICMP error from a peer not (yet) listening, or an
-                    // empty datagram: the socket lives on.
-                    tokio::time::sleep(Duration::from_millis(5)).await;
-                    continue;
-                }
-                return e.to_string();
-            }
-        }
+    async fn frame(&self, header: MavHeader, message: MavMessage) -> bool {
+        self.incoming.send((header, message)).await.is_ok()
     }
 }
 
@@ -451,6 +228,7 @@ fn to_raw(packet: &[u8]) -> Option<MAVLinkMessageRaw> {
 mod tests {
     use super::*;
     use mavlink::dialects::ardupilotmega::{ATTITUDE_DATA, HEARTBEAT_DATA};
+    use mavlink::MavlinkVersion;
 
     fn packet(version: MavlinkVersion, msg: &MavMessage) -> Vec<u8> {
         let mut b = Vec::new();
@@ -504,5 +282,70 @@ mod tests {
             .unwrap()
             .to_string();
         assert!(e.contains("port 0"), "{e}");
+    }
+
+    const WAIT: Duration = Duration::from_secs(5);
+
+    async fn read_exact(s: &mut tokio::net::TcpStream, len: usize) -> Vec<u8> {
+        let mut b = vec![0; len];
+        tokio::time::timeout(WAIT, tokio::io::AsyncReadExt::read_exact(s, &mut b))
+            .await
+            .expect("nothing from the vehicle")
+            .unwrap();
+        b
+    }
+
+    #[tokio::test]
+    async fn tcpout_reconnects_after_the_server_drops_it() {
+        let server = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = server.local_addr().unwrap();
+        let mut link = VehicleLink::open(&format!("tcpout:{addr}")).await.unwrap();
+        let tx = link.sender();
+        let p = packet(
+            MavlinkVersion::V2,
+            &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
+        );
+        for round in 1..=2u64 {
+            let (mut s, _) = tokio::time::timeout(WAIT, server.accept())
+                .await
+                .unwrap_or_else(|_| panic!("round {round}: the vehicle did not connect"))
+                .unwrap();
+            // The loss was seen (down) before this connection was made.
+            tokio::time::timeout(WAIT, link.wait_up())
+                .await
+                .unwrap()
+                .unwrap();
+            tx.send(p.clone()).await.unwrap();
+            assert_eq!(read_exact(&mut s, p.len()).await, p, "round {round}");
+            assert_eq!(link.stats().connects, round);
+        }
+        let stats = link.close().await;
+        assert_eq!((stats.sent, stats.send_errors), (2, 0));
+    }
+
+    #[tokio::test]
+    async fn tcpin_serves_a_client_that_comes_back_on_the_same_port() {
+        let link = VehicleLink::open("tcpin:127.0.0.1:0").await.unwrap();
+        let addr = link.local_addr().unwrap();
+        let tx = link.sender();
+        let p = packet(
+            MavlinkVersion::V2,
+            &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
+        );
+        for round in 1..=2u64 {
+            let mut client = tokio::time::timeout(WAIT, tokio::net::TcpStream::connect(addr))
+                .await
+                .unwrap()
+                .unwrap_or_else(|e| panic!("round {round}: not listening: {e}"));
+            // Up again only once the previous client's loss was seen.
+            let t0 = tokio::time::Instant::now();
+            while !(link.stats().connects == round && link.is_up()) {
+                assert!(t0.elapsed() < WAIT, "round {round}: client not accepted");
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+            tx.send(p.clone()).await.unwrap();
+            assert_eq!(read_exact(&mut client, p.len()).await, p, "round {round}");
+        }
+        assert_eq!(link.close().await.sent, 2);
     }
 }
