@@ -1,6 +1,7 @@
-//! The MAVLink link: one connection (UDP, TCP or serial, MAVLink 2), kept up
-//! by a background task that reconnects with exponential backoff and reports
-//! every loss and recovery as an event (so the daemon can go STALE).
+//! The daemon's MAVLink link: one connection (UDP, TCP or serial, MAVLink 2),
+//! kept up by the [`supervisor`] (shared with the simulated vehicle), which
+//! reconnects with exponential backoff; every loss and recovery is reported
+//! as an event (so the daemon can go STALE).
 //!
 //! - Incoming frames become [`LinkEvent::Message`]s tagged with their
 //!   [`Origin`]: only the autopilot's feed the diagnosis; other systems and
@@ -13,13 +14,13 @@
 //!   system id is not known yet (`system_id = "auto"` before the autopilot's
 //!   HEARTBEAT), no peer is known yet (`udpin` before the first packet), the
 //!   link is down, or the queue is full. Periodic messages make up for it.
-//! - Our identity: component `component_id` (191) of the autopilot's system,
-//!   learnt from its HEARTBEAT or fixed by configuration.
+//! - Our [`identity`]: component `component_id` (191) of the autopilot's
+//!   system, learnt from its HEARTBEAT or fixed by configuration.
 
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
+use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageWriteError;
 use mavlink::{AsyncMavConnection, MavHeader};
 use tokio::sync::mpsc;
@@ -29,12 +30,16 @@ pub mod backoff;
 pub mod config;
 pub mod counters;
 pub mod endpoint;
+pub mod identity;
+pub mod sequence_gaps;
 pub mod supervisor;
 pub mod transport;
 
 pub use backoff::Backoff;
 pub use config::{LinkConfig, SystemId};
 pub use endpoint::{check_url, Endpoint};
+pub use identity::{Identity, Origin};
+pub use sequence_gaps::SequenceGaps;
 pub use transport::Connection;
 
 use counters::{Counter, LinkCounters};
@@ -52,17 +57,6 @@ pub const FLUSH_TIMEOUT: Duration = Duration::from_millis(500);
 /// On udpout with an automatic system id, warn when nothing arrived by then.
 const SILENT_UDPOUT_WARNING: Duration = Duration::from_secs(5);
 
-/// Who sent a message.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Origin {
-    /// The autopilot we diagnose (its system, `autopilot_component`).
-    Autopilot,
-    /// Anyone else: ground stations, other components, other vehicles.
-    Other,
-    /// Ourselves, echoed back by a router.
-    Own,
-}
-
 /// What the link reports.
 #[derive(Debug, Clone, PartialEq)]
 pub enum LinkEvent {
@@ -79,96 +73,6 @@ pub enum LinkEvent {
         message: Box<MavMessage>,
         origin: Origin,
     },
-}
-
-/// Our ids and the autopilot's; decides the origin of every message.
-#[derive(Debug, Clone)]
-pub struct Identity {
-    component: u8,
-    autopilot_component: u8,
-    autopilot_system: Option<u8>,
-}
-
-impl Identity {
-    pub fn new(cfg: &LinkConfig) -> Identity {
-        Identity {
-            component: cfg.component_id,
-            autopilot_component: cfg.autopilot_component,
-            autopilot_system: match cfg.system_id {
-                SystemId::Auto => None,
-                SystemId::Fixed(id) => Some(id),
-            },
-        }
-    }
-
-    /// (our system, our component), once our system id is known.
-    pub fn our_ids(&self) -> Option<(u8, u8)> {
-        self.autopilot_system.map(|s| (s, self.component))
-    }
-
-    /// (system, component) of the autopilot, once known.
-    pub fn autopilot(&self) -> Option<(u8, u8)> {
-        self.autopilot_system.map(|s| (s, self.autopilot_component))
-    }
-
-    /// The header our messages go out with (the crate fills the sequence).
-    pub fn our_header(&self) -> Option<MavHeader> {
-        self.our_ids().map(|(s, c)| MavHeader {
-            system_id: u32::from(s),
-            component_id: c,
-            sequence: 0,
-        })
-    }
-
-    /// Who sent this; the second value is true when this message made the
-    /// autopilot known (its first HEARTBEAT, with an automatic system id).
-    pub fn classify(&mut self, header: &MavHeader, msg: &MavMessage) -> (Origin, bool) {
-        // MavHeader holds 32-bit system ids (a MAVLink 2 extension); ours are u8.
-        let Ok(sys) = u8::try_from(header.system_id) else {
-            return (Origin::Other, false);
-        };
-        let comp = header.component_id;
-        let mut learnt = false;
-        if self.autopilot_system.is_none() && comp == self.autopilot_component && sys != 0 {
-            if let MavMessage::HEARTBEAT(h) = msg {
-                // A GCS or companion heartbeat says MAV_AUTOPILOT_INVALID.
-                if h.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID {
-                    self.autopilot_system = Some(sys);
-                    learnt = true;
-                }
-            }
-        }
-        let origin = if self.autopilot() == Some((sys, comp)) {
-            Origin::Autopilot
-        } else if self.our_ids() == Some((sys, comp)) {
-            Origin::Own
-        } else {
-            Origin::Other
-        };
-        (origin, learnt)
-    }
-}
-
-/// Frames missing from one sender's sequence numbers.
-#[derive(Debug, Clone, Default)]
-pub struct SequenceGaps {
-    last: Option<u8>,
-}
-
-impl SequenceGaps {
-    /// Frames skipped before `seq` (0 for the first, a duplicate, or in order).
-    pub fn observe(&mut self, seq: u8) -> u64 {
-        let lost = match self.last {
-            Some(last) if seq != last => u64::from(seq.wrapping_sub(last).wrapping_sub(1)),
-            _ => 0,
-        };
-        self.last = Some(seq);
-        lost
-    }
-
-    pub fn reset(&mut self) {
-        self.last = None;
-    }
 }
 
 /// Counters of the link, as last read.
@@ -462,73 +366,7 @@ impl LinkSide for DaemonSide {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::dialects::ardupilotmega::{MavType, ATTITUDE_DATA, HEARTBEAT_DATA};
-
-    fn header(sys: u32, comp: u8) -> MavHeader {
-        MavHeader {
-            system_id: sys,
-            component_id: comp,
-            sequence: 0,
-        }
-    }
-
-    fn heartbeat(autopilot: MavAutopilot) -> MavMessage {
-        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            autopilot,
-            mavtype: MavType::MAV_TYPE_QUADROTOR,
-            ..Default::default()
-        })
-    }
-
-    #[test]
-    fn auto_identity_is_learnt_from_the_autopilot_heartbeat_only() {
-        let mut id = Identity::new(&LinkConfig::default());
-        assert_eq!(id.our_ids(), None);
-        let att = MavMessage::ATTITUDE(ATTITUDE_DATA::default());
-        assert_eq!(id.classify(&header(7, 1), &att), (Origin::Other, false));
-        // A GCS heartbeat teaches nothing.
-        let gcs = heartbeat(MavAutopilot::MAV_AUTOPILOT_INVALID);
-        assert_eq!(id.classify(&header(255, 190), &gcs), (Origin::Other, false));
-        assert_eq!(id.classify(&header(7, 1), &gcs), (Origin::Other, false));
-        let ap = heartbeat(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
-        assert_eq!(id.classify(&header(7, 1), &ap), (Origin::Autopilot, true));
-        assert_eq!(id.our_ids(), Some((7, 191)));
-        assert_eq!(id.autopilot(), Some((7, 1)));
-        assert_eq!(id.classify(&header(7, 1), &att), (Origin::Autopilot, false));
-        // Another autopilot later does not take over.
-        assert_eq!(id.classify(&header(9, 1), &ap), (Origin::Other, false));
-        assert_eq!(id.classify(&header(7, 191), &att), (Origin::Own, false));
-        assert_eq!(id.classify(&header(7, 154), &att), (Origin::Other, false));
-        assert_eq!(id.classify(&header(300, 1), &att), (Origin::Other, false));
-        let h = id.our_header().unwrap();
-        assert_eq!((h.system_id, h.component_id), (7, 191));
-    }
-
-    #[test]
-    fn fixed_identity_knows_everything_from_the_start() {
-        let cfg = LinkConfig {
-            system_id: SystemId::Fixed(3),
-            ..LinkConfig::default()
-        };
-        let mut id = Identity::new(&cfg);
-        assert_eq!(id.our_ids(), Some((3, 191)));
-        let att = MavMessage::ATTITUDE(ATTITUDE_DATA::default());
-        assert_eq!(id.classify(&header(3, 1), &att), (Origin::Autopilot, false));
-        let ap = heartbeat(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
-        assert_eq!(id.classify(&header(1, 1), &ap), (Origin::Other, false));
-    }
-
-    #[test]
-    fn sequence_gaps_count_missing_frames_across_wraparound() {
-        let mut g = SequenceGaps::default();
-        assert_eq!(g.observe(250), 0);
-        assert_eq!(g.observe(251), 0);
-        assert_eq!(g.observe(254), 2);
-        assert_eq!(g.observe(1), 2, "255 and 0 missing");
-        assert_eq!(g.observe(1), 0, "duplicate");
-        g.reset();
-        assert_eq!(g.observe(100), 0);
-    }
+    use mavlink::dialects::ardupilotmega::ATTITUDE_DATA;
 
     #[test]
     fn dropped_outgoing_sums_every_reason() {
@@ -613,8 +451,13 @@ mod tests {
             "no backoff seen"
         );
         let mut packet = Vec::new();
-        let hb = heartbeat(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
-        mavlink::write_v2_msg(&mut packet, header(1, 1), &hb).unwrap();
+        let from_autopilot = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        let att = MavMessage::ATTITUDE(ATTITUDE_DATA::default());
+        mavlink::write_v2_msg(&mut packet, from_autopilot, &att).unwrap();
         tokio::io::AsyncWriteExt::write_all(&mut second, &packet)
             .await
             .unwrap();
