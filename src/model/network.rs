@@ -306,14 +306,10 @@ mod tests {
             assert_eq!(a.len(), b.len());
             for ((name, a), (_, b)) in a.iter().zip(&b) {
                 let t = a.dim(2).unwrap();
-                let d = (a.narrow(2, 1, t - 1).unwrap() - b.narrow(2, 0, t - 1).unwrap())
-                    .unwrap()
-                    .abs()
-                    .unwrap()
-                    .max_all()
-                    .unwrap()
-                    .to_scalar::<f32>()
-                    .unwrap();
+                let d = max_diff(
+                    &a.narrow(2, 1, t - 1).unwrap(),
+                    &b.narrow(2, 0, t - 1).unwrap(),
+                );
                 assert!(d < 1e-5, "{name}: {d}");
             }
         }
