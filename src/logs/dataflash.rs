@@ -212,21 +212,27 @@ pub(crate) struct Formats {
 
 impl Formats {
     pub(crate) fn new() -> Self {
-        let mut f = Self {
-            by_id: vec![None; 256],
-            by_name: HashMap::new(),
-        };
-        f.set(DfFormat::fmt());
-        f
+        let mut by_id = vec![None; 256];
+        by_id[FMT_TYPE as usize] = Some(DfFormat::fmt());
+        Self {
+            by_id,
+            by_name: HashMap::from([("FMT".to_string(), FMT_TYPE)]),
+        }
     }
 
     pub(crate) fn get(&self, type_id: u8) -> Option<&DfFormat> {
         self.by_id[type_id as usize].as_ref()
     }
 
-    /// Declare (or redeclare) a type.
+    /// Declare (or redeclare) a type. FMT's own layout is fixed (the reader
+    /// frames FMT records by it), so a FMT record about FMT changes nothing:
+    /// Copter 3.1 declares it with four column names for its five letters,
+    /// which taken as given would make every later FMT undecodable.
     pub(crate) fn set(&mut self, f: DfFormat) {
         let id = f.type_id;
+        if id == FMT_TYPE {
+            return;
+        }
         if let Some(old) = self.by_id[id as usize].take() {
             self.by_name.remove(&old.name);
         }
@@ -575,6 +581,38 @@ mod tests {
         let times: Vec<f64> = a.iter().map(|v| v[0]).collect();
         assert!(!times.contains(&1_300_000.0));
         assert!(times.contains(&1_400_000.0));
+    }
+
+    #[test]
+    fn a_fmt_about_fmt_with_too_few_columns_changes_nothing() {
+        // Copter 3.1 (joeydouglas_..._noRCOU.bin) declares FMT with four
+        // column names for its five letters; the declarations after it must
+        // still be read.
+        let mut log = encode_fmt(FMT_TYPE, "FMT", "BBnNZ", "Type,Length,Name,Format");
+        log.extend(encode_fmt(
+            1,
+            "ATT",
+            "IccccCC",
+            "TimeMS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw",
+        ));
+        let mut p = 95_000u32.to_le_bytes().to_vec();
+        for v in [100i16, 150, -200, -250, 0, 0] {
+            p.extend_from_slice(&v.to_le_bytes());
+        }
+        log.extend(encode_record(1, &p));
+        let mut r = DataflashReader::new(&log[..]);
+        let mut items = Vec::new();
+        while let Some(item) = r.next_item().unwrap() {
+            items.push(item);
+        }
+        let stats = r.stats();
+        assert_eq!((stats.formats, stats.skipped, stats.undecodable), (2, 0, 0));
+        assert_eq!(r.format(FMT_TYPE), Some(&DfFormat::fmt()));
+        let att = r.format(1).unwrap();
+        assert!(att.decodable);
+        assert_eq!(att.column("Roll"), Some(2));
+        let a = atts(&items);
+        assert_eq!(a, [vec![95_000.0, 1.0, 1.5, -2.0, -2.5, 0.0, 0.0]]);
     }
 
     #[test]

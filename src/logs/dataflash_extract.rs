@@ -4,9 +4,12 @@
 //!
 //! ATT Roll/Pitch/Yaw (degrees → rad, yaw wrapped to ±π as ATTITUDE sends
 //! it); IMU GyrX/Y/Z (rad/s) and AccX/Y/Z (m/s²) of one IMU instance (column
-//! `I`, or the message name IMU/IMU2/IMU3 in older logs); RCOU C1..C4 (older:
-//! Chan1..4); RATE R/P/Y (deg/s, the attitude controller's EKF view) only
-//! when asked for as the body-rate source. Time from TimeUS (or TimeMS).
+//! `I`, or the message name IMU/IMU2/IMU3 in older logs); RCOU motors 1..4;
+//! RATE R/P/Y (deg/s, the attitude controller's EKF view) only when asked
+//! for as the body-rate source. Each generation's column names (RCOU
+//! `C1`/`Ch1`/`Chan1`, TimeUS or TimeMS, ...) are in [`dataflash_names`].
+//!
+//! [`dataflash_names`]: super::dataflash_names
 
 use std::collections::{BTreeMap, HashMap};
 use std::f64::consts::{PI, TAU};
@@ -14,6 +17,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use super::dataflash::{DfFormat, DfMessage, FMT_TYPE};
+use super::dataflash_names::{self as names, find, time_column};
 use crate::telemetry::observation::{Observation, Reading};
 use crate::telemetry::resample::reading_is_finite;
 
@@ -78,14 +82,6 @@ pub struct DfExtractStats {
     pub missing_columns: BTreeMap<String, String>,
     /// Readings rejected because a value was NaN, infinite or not a number, by message.
     pub non_finite: BTreeMap<String, u64>,
-}
-
-/// The time column of a format: its index and the factor to seconds.
-pub fn time_column(format: &DfFormat) -> Option<(usize, f64)> {
-    format
-        .column("TimeUS")
-        .map(|c| (c, 1e-6))
-        .or_else(|| format.column("TimeMS").map(|c| (c, 1e-3)))
 }
 
 /// How to read one message type, worked out once from its format.
@@ -217,52 +213,33 @@ impl DfExtractor {
     }
 
     fn plan(&mut self, f: &DfFormat) -> Plan {
-        let cols =
-            |names: &[&str]| -> Option<Vec<usize>> { names.iter().map(|n| f.column(n)).collect() };
-        let three = |v: Vec<usize>| [v[0], v[1], v[2]];
-        let fixed_instance = match f.name.as_str() {
-            "IMU" => Some(0),
-            "IMU2" => Some(1),
-            "IMU3" => Some(2),
-            _ => None,
-        };
-        let plan = match f.name.as_str() {
-            "ATT" => time_column(f)
-                .zip(cols(&["Roll", "Pitch", "Yaw"]))
-                .map(|(time, c)| Plan::Att {
+        let name = f.name.as_str();
+        let time = time_column(f);
+        let plan = if name == names::ATT {
+            time.zip(find(f, names::ATT_ANGLES))
+                .map(|(time, angles)| Plan::Att { time, angles })
+        } else if name == names::RATE {
+            time.zip(find(f, names::RATE_RATES))
+                .map(|(time, rates)| Plan::Rate { time, rates })
+        } else if name == names::RCOU {
+            time.zip(find(f, names::RCOU_MOTORS))
+                .map(|(time, channels)| Plan::Rcou { time, channels })
+        } else if let Some(fixed) = names::imu_instance_of(name) {
+            let instance = match f.column(names::IMU_INSTANCE) {
+                Some(c) => Instance::Column(c),
+                None => Instance::Fixed(fixed),
+            };
+            let gyro = find(f, names::IMU_GYRO);
+            let accel = find(f, names::IMU_ACCEL);
+            time.zip(gyro.zip(accel))
+                .map(|(time, (gyro, accel))| Plan::Imu {
                     time,
-                    angles: three(c),
-                }),
-            "RATE" => time_column(f)
-                .zip(cols(&["R", "P", "Y"]))
-                .map(|(time, c)| Plan::Rate {
-                    time,
-                    rates: three(c),
-                }),
-            "RCOU" => time_column(f)
-                .zip(
-                    cols(&["C1", "C2", "C3", "C4"])
-                        .or_else(|| cols(&["Chan1", "Chan2", "Chan3", "Chan4"])),
-                )
-                .map(|(time, c)| Plan::Rcou {
-                    time,
-                    channels: [c[0], c[1], c[2], c[3]],
-                }),
-            _ if fixed_instance.is_some() => {
-                let instance = match f.column("I") {
-                    Some(c) => Instance::Column(c),
-                    None => Instance::Fixed(fixed_instance.unwrap_or(0)),
-                };
-                time_column(f)
-                    .zip(cols(&["GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ"]))
-                    .map(|(time, c)| Plan::Imu {
-                        time,
-                        instance,
-                        gyro: [c[0], c[1], c[2]],
-                        accel: [c[3], c[4], c[5]],
-                    })
-            }
-            _ => return Plan::Unused,
+                    instance,
+                    gyro,
+                    accel,
+                })
+        } else {
+            return Plan::Unused;
         };
         plan.unwrap_or_else(|| {
             self.stats
@@ -376,6 +353,179 @@ mod tests {
         );
         assert_eq!(out.len(), 1, "accel only");
         assert!(matches!(out[0].reading, Reading::Accel(_)));
+    }
+
+    #[test]
+    fn every_generation_of_att_imu_and_rcou_gives_the_same_observations() {
+        // The FMT rows of the real logs, oldest first: Copter 3.1
+        // (joeydouglas), 3.3-dev (Erle PXF 218), 3.4 (forum_log_0038), and
+        // 4.1+ (one IMU message with an instance column).
+        let gens = [
+            (
+                DfFormat::new(
+                    1,
+                    19,
+                    "ATT",
+                    "IccccCC",
+                    "TimeMS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw",
+                ),
+                DfFormat::new(
+                    131,
+                    31,
+                    "IMU",
+                    "Iffffff",
+                    "TimeMS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ",
+                ),
+                DfFormat::new(
+                    134,
+                    23,
+                    "RCOU",
+                    "Ihhhhhhhh",
+                    "TimeMS,Chan1,Chan2,Chan3,Chan4,Chan5,Chan6,Chan7,Chan8",
+                ),
+                1e3,
+            ),
+            (
+                DfFormat::new(
+                    1,
+                    23,
+                    "ATT",
+                    "IccccCCCC",
+                    "TimeMS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw",
+                ),
+                DfFormat::new(
+                    131,
+                    31,
+                    "IMU",
+                    "Iffffff",
+                    "TimeMS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ",
+                ),
+                DfFormat::new(
+                    134,
+                    31,
+                    "RCOU",
+                    "Ihhhhhhhhhhhh",
+                    "TimeMS,Ch1,Ch2,Ch3,Ch4,Ch5,Ch6,Ch7,Ch8,Ch9,Ch10,Ch11,Ch12",
+                ),
+                1e3,
+            ),
+            (
+                DfFormat::new(
+                    167,
+                    27,
+                    "ATT",
+                    "QccccCCCC",
+                    "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw",
+                ),
+                DfFormat::new(
+                    132,
+                    49,
+                    "IMU",
+                    "QffffffIIfBB",
+                    "TimeUS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,ErrG,ErrA,Temp,GyHlt,AcHlt",
+                ),
+                DfFormat::new(
+                    135,
+                    39,
+                    "RCOU",
+                    "QHHHHHHHHHHHHHH",
+                    "TimeUS,C1,C2,C3,C4,C5,C6,C7,C8,C9,C10,C11,C12,C13,C14",
+                ),
+                1e6,
+            ),
+            (
+                DfFormat::new(
+                    167,
+                    28,
+                    "ATT",
+                    "QccccCCCCB",
+                    "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw,AEKF",
+                ),
+                DfFormat::new(
+                    132,
+                    54,
+                    "IMU",
+                    "QBffffffIIfBBHH",
+                    "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
+                ),
+                DfFormat::new(
+                    135,
+                    39,
+                    "RCOU",
+                    "QHHHHHHHHHHHHHH",
+                    "TimeUS,C1,C2,C3,C4,C5,C6,C7,C8,C9,C10,C11,C12,C13,C14",
+                ),
+                1e6,
+            ),
+        ];
+        let mut seen = Vec::new();
+        for (att, imu, rcou, ticks_per_s) in gens {
+            for f in [&att, &imu, &rcou] {
+                assert!(f.decodable, "{f:?}");
+            }
+            // A row of the format with the named columns set, zeros elsewhere.
+            let row = |f: &DfFormat, set: &[(&str, f64)]| {
+                let mut v = vec![0.0; f.columns.len()];
+                v[0] = 2.0 * ticks_per_s;
+                for &(name, x) in set {
+                    v[f.column(name).unwrap()] = x;
+                }
+                msg(f.type_id, &v)
+            };
+            let mut x = DfExtractor::new(DfConfig::default());
+            let mut out = Vec::new();
+            x.push(
+                &att,
+                &row(&att, &[("Roll", 10.0), ("Pitch", -5.0), ("Yaw", 90.0)]),
+                &mut out,
+            );
+            let imu_row = [("GyrX", 0.1), ("GyrY", 0.2), ("GyrZ", 0.3), ("AccZ", -9.8)];
+            x.push(&imu, &row(&imu, &imu_row), &mut out);
+            let pwm: Vec<(&str, f64)> = rcou.columns[1..5]
+                .iter()
+                .zip([1100.0, 1200.0, 1300.0, 1400.0])
+                .map(|(c, x)| (c.as_str(), x))
+                .collect();
+            x.push(&rcou, &row(&rcou, &pwm), &mut out);
+            assert!(x.stats().missing_columns.is_empty(), "{:?}", x.stats());
+            assert!(out.iter().all(|o| (o.t_s - 2.0).abs() < 1e-12), "{out:?}");
+            seen.push(out.into_iter().map(|o| o.reading).collect::<Vec<_>>());
+        }
+        let r = |d: f64| d.to_radians() as f32;
+        assert_eq!(
+            seen[0],
+            [
+                Reading::Attitude([r(10.0), r(-5.0), r(90.0)]),
+                Reading::Gyro([0.1, 0.2, 0.3]),
+                Reading::Accel([0.0, 0.0, -9.8]),
+                Reading::Pwm([1100.0, 1200.0, 1300.0, 1400.0]),
+            ]
+        );
+        assert!(seen.iter().all(|s| *s == seen[0]), "{seen:?}");
+    }
+
+    #[test]
+    fn a_format_without_a_time_column_is_named_not_used() {
+        // Copter 3.0's ATT.
+        let att = DfFormat::new(
+            1,
+            17,
+            "ATT",
+            "cccccCC",
+            "RollIn,Roll,PitchIn,Pitch,YawIn,Yaw,NavYaw",
+        );
+        let mut x = DfExtractor::new(DfConfig::default());
+        let mut out = Vec::new();
+        x.push(
+            &att,
+            &msg(1, &[0.0, 1.0, 0.0, 2.0, 0.0, 3.0, 0.0]),
+            &mut out,
+        );
+        assert!(out.is_empty());
+        assert_eq!(
+            x.stats().missing_columns["ATT"],
+            "columns RollIn,Roll,PitchIn,Pitch,YawIn,Yaw,NavYaw"
+        );
     }
 
     #[test]

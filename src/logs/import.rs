@@ -7,7 +7,7 @@
 //! and the same [`Resampler`]. After a clock reset the series goes on with the
 //! new clock's ticks (the first one invalid); `segments` says where.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
 use std::io::{self, Read};
 use std::path::Path;
@@ -15,8 +15,9 @@ use std::path::Path;
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 use mavlink::{MavHeader, Message};
 
-use super::dataflash::{DataflashReader, DfItem, DfSource, DfStats, HEAD};
+use super::dataflash::{DataflashReader, DfItem, DfSource, DfStats, FMT_TYPE, HEAD};
 use super::dataflash_extract::{DfConfig, DfExtractStats, DfExtractor, DfRateSource};
+use super::dataflash_names as names;
 use super::dataflash_text::DataflashTextReader;
 use super::tlog::{self, TlogItem, TlogReader, TlogStats};
 use crate::series::FlightSeries;
@@ -320,11 +321,19 @@ fn scan_dataflash<S: DfSource>(
     let mut resampler = resampler(&cfg.resample);
     let mut extractor = DfExtractor::new(cfg.dataflash.clone());
     let mut obs = Vec::new();
+    // Names the FMT records declare, to tell "declared, never logged" from
+    // "not in this firmware's log at all".
+    let mut declared = BTreeSet::new();
     while let Some(item) = reader.next_item()? {
         let DfItem::Message(msg) = item else { continue };
         let Some(format) = reader.format(msg.type_id) else {
             continue;
         };
+        if msg.type_id == FMT_TYPE {
+            if let Some(name) = msg.values.get(2).and_then(|v| v.text()) {
+                declared.insert(name.to_string());
+            }
+        }
         *report.messages.entry(format.name.clone()).or_default() += 1;
         extractor.push(format, &msg, &mut obs);
         for o in obs.drain(..) {
@@ -338,7 +347,7 @@ fn scan_dataflash<S: DfSource>(
     report.non_finite = reader.stats().non_finite.clone();
     report.dataflash = Some(reader.stats().clone());
     report.dataflash_extract = Some(extractor.stats().clone());
-    report.missing = missing_dataflash(&resampler, &report, &cfg.dataflash);
+    report.missing = missing_dataflash(&resampler, &report, &declared, &cfg.dataflash);
     Ok(series.finish(report, resampler.stats()))
 }
 
@@ -551,11 +560,31 @@ fn missing_mavlink(
     out
 }
 
-/// Groups that never delivered an observation, explained for DataFlash.
-fn missing_dataflash(resampler: &Resampler, report: &ImportReport, cfg: &DfConfig) -> Vec<Missing> {
+/// Groups that never delivered an observation, explained for DataFlash;
+/// `declared` are the message names the log's FMT records declare.
+fn missing_dataflash(
+    resampler: &Resampler,
+    report: &ImportReport,
+    declared: &BTreeSet<String>,
+    cfg: &DfConfig,
+) -> Vec<Missing> {
     let has = |name: &str| report.messages.get(name).copied().unwrap_or(0) > 0;
-    let imus: Vec<&str> = ["IMU", "IMU2", "IMU3"]
-        .into_iter()
+    // No usable `message`: records without the columns looked for (their
+    // columns follow), declared and never logged, or not in this log at all.
+    let none = |message: &str, columns: String| {
+        if has(message) {
+            format!("no {message} with columns {columns} in this log")
+        } else if declared.contains(message) {
+            format!(
+                "no {message} record in this log (its FMT declares {message}, but none was logged)"
+            )
+        } else {
+            format!("no {message} ({columns}) in this log")
+        }
+    };
+    let imus: Vec<&str> = names::IMU_MESSAGES
+        .iter()
+        .map(|&(n, _)| n)
         .filter(|n| has(n))
         .collect();
     let imu_reason = |what: &str| {
@@ -578,19 +607,24 @@ fn missing_dataflash(resampler: &Resampler, report: &ImportReport, cfg: &DfConfi
     let mut out = Vec::new();
     for g in never_delivered(resampler) {
         let reason = match g {
-            Group::Pwm => "no RCOU (C1..C4 or Chan1..Chan4) in this log".to_string(),
-            Group::Attitude => "no ATT in this log".to_string(),
+            Group::Pwm => none(names::RCOU, names::describe(names::RCOU_MOTORS)),
+            Group::Attitude => none(names::ATT, names::describe(names::ATT_ANGLES)),
             Group::Gyro if cfg.body_rates == DfRateSource::Rate => {
-                "no RATE in this log (body rates from RATE); try --df-rates imu".to_string()
+                none(names::RATE, names::describe(names::RATE_RATES))
+                    + " (body rates from RATE); try --df-rates imu"
             }
             Group::Gyro => {
-                let mut r = imu_reason("gyro (IMU GyrX..)");
-                if has("RATE") {
+                let what = format!("gyro (IMU {})", names::describe(names::IMU_GYRO));
+                let mut r = imu_reason(&what);
+                if has(names::RATE) {
                     r += "; or take the EKF's rates with --df-rates rate";
                 }
                 r
             }
-            Group::Accel => imu_reason("accelerometer (IMU AccX..)"),
+            Group::Accel => {
+                let what = format!("accelerometer (IMU {})", names::describe(names::IMU_ACCEL));
+                imu_reason(&what)
+            }
         };
         out.push(Missing {
             vars: g.needed_by(),
@@ -836,6 +870,83 @@ mod tests {
         assert!((s[Var::Yaw.index()] + 90f32.to_radians()).abs() < 1e-6);
         assert_eq!(s[Var::RollRate.index()], 0.5);
         assert_eq!(s[Var::C4.index()], 1400.0);
+    }
+
+    /// A .bin of `formats` and `records` (type, payload), imported.
+    fn import_bin(
+        name: &str,
+        formats: &[(u8, &str, &str, &str)],
+        records: &[(u8, Vec<u8>)],
+    ) -> Box<ImportReport> {
+        let mut log = encode_fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns");
+        for &(id, name, format, columns) in formats {
+            log.extend(encode_fmt(id, name, format, columns));
+        }
+        for (id, payload) in records {
+            log.extend(encode_record(*id, payload));
+        }
+        let path = temp_path(name);
+        std::fs::write(&path, &log).unwrap();
+        let result = import_file(&path, &ImportConfig::default());
+        std::fs::remove_file(&path).unwrap();
+        unusable(result)
+    }
+
+    #[test]
+    fn motor_outputs_declared_but_never_logged_are_named_so() {
+        // As Copter 3.1.3's joeydouglas log: RCOU in the FMTs, no record.
+        let att_fmt = (
+            1,
+            "ATT",
+            "IccccCC",
+            "TimeMS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw",
+        );
+        let imu_fmt = (
+            131,
+            "IMU",
+            "Iffffff",
+            "TimeMS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ",
+        );
+        let mut records = Vec::new();
+        for i in 0..50u32 {
+            let ms = 1000 + 20 * i;
+            let mut imu = ms.to_le_bytes().to_vec();
+            for v in [0.0f32, 0.0, 0.0, 0.0, 0.0, -9.8] {
+                imu.extend_from_slice(&v.to_le_bytes());
+            }
+            records.push((131, imu));
+            let mut att = ms.to_le_bytes().to_vec();
+            att.extend_from_slice(&[0; 12]);
+            records.push((1, att));
+        }
+        let rcou_fmt = (
+            134,
+            "RCOU",
+            "Ihhhhhhhh",
+            "TimeMS,Chan1,Chan2,Chan3,Chan4,Chan5,Chan6,Chan7,Chan8",
+        );
+        let report = import_bin("declared.bin", &[att_fmt, imu_fmt, rcou_fmt], &records);
+        assert_eq!(report.missing.len(), 1, "{:?}", report.missing);
+        assert_eq!(
+            report.missing[0].to_string(),
+            "c1, c2, c3, c4: no RCOU record in this log (its FMT declares RCOU, but none was logged)"
+        );
+        // Not declared at all: the names looked for.
+        let report = import_bin("undeclared.bin", &[att_fmt, imu_fmt], &records);
+        assert_eq!(
+            report.missing[0].to_string(),
+            "c1, c2, c3, c4: no RCOU (C1..C4, Ch1..Ch4 or Chan1..Chan4) in this log"
+        );
+        // Logged with columns of no known generation: those columns.
+        let odd_fmt = (134, "RCOU", "Ihhhh", "TimeMS,M1,M2,M3,M4");
+        let mut with_odd = records.clone();
+        with_odd.push((134, [1000u32.to_le_bytes().to_vec(), vec![0; 8]].concat()));
+        let report = import_bin("odd.bin", &[att_fmt, imu_fmt, odd_fmt], &with_odd);
+        assert_eq!(
+            report.missing[0].to_string(),
+            "c1, c2, c3, c4: no RCOU with columns C1..C4, Ch1..Ch4 or Chan1..Chan4 in this log; \
+             RCOU has columns TimeMS,M1,M2,M3,M4"
+        );
     }
 
     #[test]
