@@ -1,10 +1,12 @@
-//! The three real flight logs (shared/data/real), imported and checked
-//! against an independent reading with pymavlink: tests/python/log_reference.py,
+//! The real flight logs (shared/data/real), imported and checked against an
+//! independent reading with pymavlink: tests/python/log_reference.py,
 //! run with $UAVDIAG_PYTHON (test.sh sets it), gives message counts, corrupt
 //! bytes, time spans, stream counts and the tick series the resampler's rules
 //! give; every tick's validity and every value of the valid ticks must agree.
 //! A second set of checks pins the headline numbers obtained that way, so they
-//! hold without Python too.
+//! hold without Python too. A third, [`REAL_LOGS`], has one row per log in the
+//! folder (one per firmware generation): every log imports with the ticks and
+//! rates of its row and plausible values, or is refused for what it lacks.
 
 mod common;
 
@@ -13,7 +15,7 @@ use std::process::Command;
 
 use common::data::real;
 use serde_json::Value;
-use uavdiag::logs::import::{import_file, ImportConfig, ImportReport};
+use uavdiag::logs::import::{import_file, ImportConfig, ImportError, ImportReport};
 use uavdiag::series::FlightSeries;
 use uavdiag::telemetry::resample::Group;
 use uavdiag::variables::{Var, N_VARS};
@@ -259,7 +261,6 @@ fn dataflash_text_headline_numbers() {
 
 #[test]
 fn the_tlog_names_what_to_try_when_its_gyro_source_is_absent() {
-    use uavdiag::logs::import::ImportError;
     use uavdiag::telemetry::extract::ImuSource;
     let mut cfg = ImportConfig::default();
     cfg.extract.gyro_source = ImuSource::HighresImu;
@@ -276,5 +277,273 @@ fn the_tlog_names_what_to_try_when_its_gyro_source_is_absent() {
             );
         }
         other => panic!("expected Unusable, got {:?}", other.map(|(_, r)| r.missing)),
+    }
+}
+
+// Every real log in the folder, each firmware generation: one row per log.
+// A log added to shared/data/real is one more row (the test below fails until
+// it has one). The numbers were measured with `uavdiag inspect FILE` and agree
+// with pymavlink's reading (`every_dataflash_log_agrees_with_pymavlink`).
+
+/// What importing one real log must give.
+enum Expect {
+    /// A series: its ticks and valid ticks at 10 Hz, and the rates (Hz) of
+    /// the pwm, attitude and gyro streams.
+    Series {
+        ticks: usize,
+        valid: usize,
+        hz: [f64; 3],
+    },
+    /// Refused: the variables it lacks and words of the reason; every other
+    /// stream must still be read.
+    Refused {
+        vars: &'static [Var],
+        reason: &'static str,
+    },
+}
+use Expect::{Refused, Series};
+
+const MOTORS: &[Var] = &[Var::C1, Var::C2, Var::C3, Var::C4];
+
+/// (file, firmware and what it has, what its import gives).
+#[rustfmt::skip]
+const REAL_LOGS: &[(&str, &str, Expect)] = &[
+    (TLOG, "MAVLink radio telemetry, RAW_IMU", Series { ticks: 10318, valid: 9351, hz: [2.74, 2.74, 2.77] }),
+    (BIN, "Copter 3.4.6: RCOU C1..C14, IMU+IMU2, TimeUS", Series { ticks: 291, valid: 290, hz: [10.0, 10.0, 25.0] }),
+    (LOG, "Copter 3.1.1 text: RCOU Chan1..Chan8, TimeMS", Series { ticks: 139, valid: 137, hz: [10.0, 10.0, 50.0] }),
+    ("erlerobot_pxf_218_loiter_auto_rtl_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch12, TimeMS", Series { ticks: 3349, valid: 3348, hz: [10.0, 10.0, 50.0] }),
+    ("erlerobot_pxf_103_loiter_rtl_crashcheck_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch12", Series { ticks: 2115, valid: 2114, hz: [10.0, 10.0, 50.0] }),
+    ("erlerobot_pxf_25_repeated_gpsglitch_baroerr_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch12, ATT without ErrRP", Series { ticks: 2107, valid: 2106, hz: [9.98, 9.98, 49.9] }),
+    ("dronekit-la-testdata_log171_pixhawk_ekfcheck_flip_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch4, IMU..IMU3, RATE", Series { ticks: 2425, valid: 2402, hz: [49.1, 9.82, 49.1] }),
+    ("erlerobot_erlebrain_22_highvibe_clipping_quad.bin", "Copter 3.4-rc2: RCOU C1..C14, TimeUS", Series { ticks: 2001, valid: 1999, hz: [9.47, 23.7, 23.7] }),
+    ("erlerobot_erlebrain_24_normalvibe_quad.bin", "Copter 3.4-rc2", Series { ticks: 1980, valid: 1972, hz: [9.40, 23.5, 23.5] }),
+    ("erlerobot_erlebrain3_stab_althold_quad.bin", "Copter 3.4-rc2", Series { ticks: 2650, valid: 2640, hz: [9.39, 23.5, 23.5] }),
+    ("spark404-dataflashlog_rtl_land_segment_highvibeZ_quad.bin", "Copter 3.5+: IMU with GHz/AHz", Series { ticks: 508, valid: 507, hz: [9.89, 9.89, 24.7] }),
+    ("joeydouglas_2014-10-18_20-04-24_pixhawk_noRCOU_multicopter.bin", "Copter 3.1.3: RCOU declared, never logged", Refused { vars: MOTORS, reason: "no RCOU record in this log (its FMT declares RCOU, but none was logged)" }),
+];
+
+/// The folder the real logs are in.
+fn real_dir() -> std::path::PathBuf {
+    let any = real(REAL_LOGS[0].0);
+    any.parent().unwrap().to_path_buf()
+}
+
+#[test]
+fn every_log_in_the_folder_has_a_row() {
+    let mut files: Vec<String> = std::fs::read_dir(real_dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|f| f != "README.md")
+        .collect();
+    files.sort();
+    let rows: Vec<&str> = REAL_LOGS.iter().map(|r| r.0).collect();
+    let without: Vec<&String> = files
+        .iter()
+        .filter(|f| !rows.contains(&f.as_str()))
+        .collect();
+    assert!(
+        without.is_empty(),
+        "real logs without a row in REAL_LOGS (add one line each): {without:?}"
+    );
+    for r in &rows {
+        assert!(
+            files.iter().any(|f| f == r),
+            "{r}: in REAL_LOGS, not in the folder"
+        );
+    }
+}
+
+/// The checks every imported real flight must pass, as a list of failures.
+fn plausibility(series: &FlightSeries) -> Vec<String> {
+    const G: f64 = 9.80665;
+    let mut bad = Vec::new();
+    let valid: Vec<&[f32; N_VARS]> = series
+        .samples
+        .iter()
+        .zip(&series.valid)
+        .filter(|(_, v)| **v)
+        .map(|(s, _)| s)
+        .collect();
+    let worst = |vars: &[Var], what: &str, ok: &dyn Fn(f64) -> bool| -> Option<String> {
+        let mut out = None;
+        for (i, s) in valid.iter().enumerate() {
+            for &v in vars {
+                let x = s[v.index()] as f64;
+                if !ok(x) && out.is_none() {
+                    out = Some(format!("valid tick {i}: {} = {x}, {what}", v.name()));
+                }
+            }
+        }
+        out
+    };
+    bad.extend(worst(&Var::ALL, "not finite", &|x| x.is_finite()));
+    bad.extend(worst(MOTORS, "outside 800..2200 µs", &|x| {
+        (800.0..=2200.0).contains(&x)
+    }));
+    // Angles as logged, up to 2° past their range: inverted in ACRO, log171's
+    // ATT Roll reaches -181.16° (-18116 cdeg in the record).
+    let past = 2f64.to_radians();
+    let (pi, half_pi) = (std::f64::consts::PI, std::f64::consts::FRAC_PI_2);
+    bad.extend(worst(&[Var::Roll], "|roll| > π + 2°", &|x| {
+        x.abs() < pi + past
+    }));
+    bad.extend(worst(&[Var::Pitch], "|pitch| > π/2 + 2°", &|x| {
+        x.abs() < half_pi + past
+    }));
+    let rates = [Var::RollRate, Var::PitchRate, Var::YawRate];
+    bad.extend(worst(&rates, "|rate| > 2000°/s", &|x| {
+        x.abs() < 2000f64.to_radians()
+    }));
+    // Yaw is unwrapped: from one valid tick to the next it moves less than π.
+    let yaw = series.column(Var::Yaw);
+    for i in 1..yaw.len() {
+        if series.valid[i] && (yaw[i] - yaw[i - 1]).abs() >= std::f32::consts::PI {
+            bad.push(format!("tick {i}: yaw jumps {} → {}", yaw[i - 1], yaw[i]));
+            break;
+        }
+    }
+    // Hovering, flying or on the ground, the accelerometer reads about g.
+    let n = valid.len().max(1) as f64;
+    let mean_abs_az = valid
+        .iter()
+        .map(|s| (s[Var::Az.index()] as f64).abs())
+        .sum::<f64>()
+        / n;
+    let mean_az = valid.iter().map(|s| s[Var::Az.index()] as f64).sum::<f64>() / n;
+    if !(0.85 * G..=1.15 * G).contains(&mean_abs_az) || mean_az > -0.7 * G {
+        bad.push(format!(
+            "mean az {mean_az:.2}, mean |az| {mean_abs_az:.2} m/s²: not about -g"
+        ));
+    }
+    // What was measured, for `--nocapture`.
+    let range = |v: Var| {
+        let xs = valid.iter().map(|s| s[v.index()]);
+        let lo = xs.clone().fold(f32::INFINITY, f32::min);
+        (lo, xs.fold(f32::NEG_INFINITY, f32::max))
+    };
+    let pwm: Vec<(f32, f32)> = MOTORS.iter().map(|&v| range(v)).collect();
+    let pwm = (
+        pwm.iter().map(|r| r.0).fold(f32::INFINITY, f32::min),
+        pwm.iter().map(|r| r.1).fold(f32::NEG_INFINITY, f32::max),
+    );
+    let roll = range(Var::Roll);
+    eprintln!(
+        "  {} valid ticks: pwm {:.0}..{:.0} µs, roll {:.1}..{:.1}°, mean az {mean_az:.2} m/s²",
+        valid.len(),
+        pwm.0,
+        pwm.1,
+        roll.0.to_degrees(),
+        roll.1.to_degrees()
+    );
+    bad
+}
+
+/// One row's import against what the row says, as a list of failures.
+fn check_row(file: &str, expect: &Expect) -> Vec<String> {
+    let cfg = ImportConfig::default();
+    let result = import_file(&real(file), &cfg);
+    match (expect, result) {
+        (Series { ticks, valid, hz }, Ok((series, r))) => {
+            let mut bad = Vec::new();
+            if (series.len(), r.valid_ticks) != (*ticks, *valid) {
+                bad.push(format!(
+                    "{} ticks, {} valid; expected {ticks}, {valid}",
+                    series.len(),
+                    r.valid_ticks
+                ));
+            }
+            if series.rate_hz != 10.0 {
+                bad.push(format!("series at {} Hz", series.rate_hz));
+            }
+            for (g, want) in [Group::Pwm, Group::Attitude, Group::Gyro]
+                .into_iter()
+                .zip(hz)
+            {
+                let got = r.resample.stream(g).rate_hz().unwrap_or(0.0);
+                if (got - want).abs() > 0.01 * want {
+                    bad.push(format!(
+                        "{} stream at {got:.3} Hz, expected {want}",
+                        g.name()
+                    ));
+                }
+            }
+            bad.extend(plausibility(&series));
+            bad
+        }
+        (Refused { vars, reason }, Err(ImportError::Unusable(r))) => {
+            let mut bad = Vec::new();
+            match r.missing.as_slice() {
+                [m] if m.vars == *vars && m.reason.contains(reason) => {}
+                other => bad.push(format!(
+                    "refused for {:?}; expected {vars:?}: {reason}",
+                    other.iter().map(|m| m.to_string()).collect::<Vec<_>>()
+                )),
+            }
+            for g in Group::ALL {
+                let lacks = g.needed_by().iter().all(|v| vars.contains(v));
+                if !lacks && r.resample.stream(g).accepted == 0 {
+                    bad.push(format!("no {} observation read", g.name()));
+                }
+            }
+            bad
+        }
+        (Series { .. }, Err(e)) => vec![format!("refused: {e}")],
+        (Refused { .. }, Ok((s, _))) => {
+            vec![format!("imported ({} ticks), expected refused", s.len())]
+        }
+        (_, Err(e)) => vec![format!("failed: {e}")],
+    }
+}
+
+#[test]
+fn every_real_log_imports_or_is_refused_as_its_row_says() {
+    let mut failures = Vec::new();
+    for (file, firmware, expect) in REAL_LOGS {
+        eprintln!("{file}:");
+        for f in check_row(file, expect) {
+            failures.push(format!("{file} ({firmware}): {f}"));
+        }
+    }
+    assert!(failures.is_empty(), "\n{}", failures.join("\n"));
+}
+
+#[test]
+fn the_log_without_motor_outputs_still_reads_its_att_and_imus() {
+    // Counted independently (records framed by their FMT lengths): ATT 3326,
+    // IMU 16627, IMU2 16627; RCOU and RCIN declared, never written.
+    let file = "joeydouglas_2014-10-18_20-04-24_pixhawk_noRCOU_multicopter.bin";
+    let (_, r) = uavdiag::logs::import::scan_file(&real(file), &ImportConfig::default()).unwrap();
+    for (kind, n) in [("ATT", 3326), ("IMU", 16627), ("IMU2", 16627), ("FMT", 30)] {
+        assert_eq!(r.messages.get(kind), Some(&n), "{kind}");
+    }
+    assert!(!r.messages.contains_key("RCOU") && !r.messages.contains_key("MOT"));
+    let d = r.dataflash.as_ref().unwrap();
+    assert_eq!((d.skipped, d.bad_formats, d.undecodable), (0, 0, 0));
+    let att = r.resample.stream(Group::Attitude).rate_hz().unwrap();
+    let imu = r.resample.stream(Group::Gyro).rate_hz().unwrap();
+    assert!(
+        (att - 10.0).abs() < 0.05 && (imu - 50.0).abs() < 0.3,
+        "{att} {imu}"
+    );
+}
+
+#[test]
+fn every_dataflash_log_agrees_with_pymavlink() {
+    // The three of the tests above are already compared.
+    for (file, _, expect) in REAL_LOGS {
+        if [TLOG, BIN, LOG].contains(file) {
+            continue;
+        }
+        match expect {
+            Series { .. } => check_against_reference(file, &ImportConfig::default()),
+            Refused { .. } => {
+                let cfg = ImportConfig::default();
+                let (_, report) = uavdiag::logs::import::scan_file(&real(file), &cfg).unwrap();
+                let r = reference(file, &cfg);
+                let expected: std::collections::BTreeMap<String, u64> =
+                    serde_json::from_value(r["messages"].clone()).unwrap();
+                assert_eq!(report.messages, expected, "{file}: message counts");
+            }
+        }
     }
 }

@@ -65,6 +65,9 @@ def tlog_observations(path, counts, out):
     out["first_time_s"], out["last_time_s"] = first, last
 
 
+RCOU_NAMES = [tuple(f"{p}{i}" for i in range(1, 5)) for p in ("C", "Ch", "Chan")]
+
+
 def dataflash_observations(path, counts, out):
     """pymavlink's DFReader view of a .bin or text .log."""
     if path.endswith(".bin"):
@@ -97,8 +100,10 @@ def dataflash_observations(path, counts, out):
             yield "gyro", t, [msg.GyrX, msg.GyrY, msg.GyrZ]
             yield "accel", t, [msg.AccX, msg.AccY, msg.AccZ]
         elif kind == "RCOU":
-            names = ("C1", "C2", "C3", "C4") if "C1" in cols else ("Chan1", "Chan2", "Chan3", "Chan4")
-            yield "pwm", t, [getattr(msg, c) for c in names]
+            # Copter 3.4+ C1.., 3.3-dev/3.3 Ch1.., 3.1 Chan1..
+            names = next((n for n in RCOU_NAMES if n[0] in cols), None)
+            if names is not None:
+                yield "pwm", t, [getattr(msg, c) for c in names]
     out["non_finite"] = nan
 
 
