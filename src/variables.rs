@@ -74,7 +74,7 @@ pub const VARIABLES: [VarInfo; N_VARS] = [
         "us",
         "motor 1 PWM output",
         "SERVO_OUTPUT_RAW.servo1_raw (port 0)",
-        "RCOU.C1 (older: Chan1)",
+        "RCOU.C1 (3.3: Ch1; 3.1: Chan1)",
         false
     ),
     var_info!(
@@ -83,7 +83,7 @@ pub const VARIABLES: [VarInfo; N_VARS] = [
         "us",
         "motor 2 PWM output",
         "SERVO_OUTPUT_RAW.servo2_raw (port 0)",
-        "RCOU.C2 (older: Chan2)",
+        "RCOU.C2 (3.3: Ch2; 3.1: Chan2)",
         false
     ),
     var_info!(
@@ -92,7 +92,7 @@ pub const VARIABLES: [VarInfo; N_VARS] = [
         "us",
         "motor 3 PWM output",
         "SERVO_OUTPUT_RAW.servo3_raw (port 0)",
-        "RCOU.C3 (older: Chan3)",
+        "RCOU.C3 (3.3: Ch3; 3.1: Chan3)",
         false
     ),
     var_info!(
@@ -101,7 +101,7 @@ pub const VARIABLES: [VarInfo; N_VARS] = [
         "us",
         "motor 4 PWM output",
         "SERVO_OUTPUT_RAW.servo4_raw (port 0)",
-        "RCOU.C4 (older: Chan4)",
+        "RCOU.C4 (3.3: Ch4; 3.1: Chan4)",
         false
     ),
     var_info!(
