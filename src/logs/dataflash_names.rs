@@ -20,39 +20,22 @@
 
 use super::dataflash::DfFormat;
 
-/// Names of `N` columns, one per axis or motor, in the order the import
-/// wants them, and the firmware that writes them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ColumnNames<const N: usize> {
-    pub names: [&'static str; N],
-    pub firmware: &'static str,
-}
-
 /// Time columns, newest first (TimeUS from 3.3), and their factor to seconds.
 pub const TIME: [(&str, f64); 2] = [("TimeUS", 1e-6), ("TimeMS", 1e-3)];
 
-/// The attitude estimate (degrees).
+/// The attitude estimate (degrees); the same names in every generation.
 pub const ATT: &str = "ATT";
-pub const ATT_ANGLES: &[ColumnNames<3>] = &[ColumnNames {
-    names: ["Roll", "Pitch", "Yaw"],
-    firmware: "Copter 3.1 and later",
-}];
+pub const ATT_ANGLES: &[[&str; 3]] = &[["Roll", "Pitch", "Yaw"]];
 
-/// Motor outputs 1..4 (µs).
+/// Motor outputs 1..4 (µs): one name set per generation, newest first.
 pub const RCOU: &str = "RCOU";
-pub const RCOU_MOTORS: &[ColumnNames<4>] = &[
-    ColumnNames {
-        names: ["C1", "C2", "C3", "C4"],
-        firmware: "Copter 3.4 and later (C1..C14)",
-    },
-    ColumnNames {
-        names: ["Ch1", "Ch2", "Ch3", "Ch4"],
-        firmware: "Copter 3.3-dev and 3.3 (Ch1..Ch12)",
-    },
-    ColumnNames {
-        names: ["Chan1", "Chan2", "Chan3", "Chan4"],
-        firmware: "Copter 3.1 (Chan1..Chan8)",
-    },
+pub const RCOU_MOTORS: &[[&str; 4]] = &[
+    // Copter 3.4 and later: C1..C14.
+    ["C1", "C2", "C3", "C4"],
+    // Copter 3.3-dev and 3.3: Ch1..Ch12 (log171: Ch1..Ch4 only).
+    ["Ch1", "Ch2", "Ch3", "Ch4"],
+    // Copter 3.1: Chan1..Chan8.
+    ["Chan1", "Chan2", "Chan3", "Chan4"],
 ];
 
 /// IMU messages and the instance each one is when its format has no
@@ -60,22 +43,13 @@ pub const RCOU_MOTORS: &[ColumnNames<4>] = &[
 pub const IMU_MESSAGES: [(&str, u8); 3] = [("IMU", 0), ("IMU2", 1), ("IMU3", 2)];
 /// The instance column of 4.1 and later (one IMU message for all).
 pub const IMU_INSTANCE: &str = "I";
-/// Gyro (rad/s) and accelerometer (m/s²) of an IMU message.
-pub const IMU_GYRO: &[ColumnNames<3>] = &[ColumnNames {
-    names: ["GyrX", "GyrY", "GyrZ"],
-    firmware: "Copter 3.1 and later",
-}];
-pub const IMU_ACCEL: &[ColumnNames<3>] = &[ColumnNames {
-    names: ["AccX", "AccY", "AccZ"],
-    firmware: "Copter 3.1 and later",
-}];
+/// Gyro (rad/s) and accelerometer (m/s²) of an IMU message, 3.1 and later.
+pub const IMU_GYRO: &[[&str; 3]] = &[["GyrX", "GyrY", "GyrZ"]];
+pub const IMU_ACCEL: &[[&str; 3]] = &[["AccX", "AccY", "AccZ"]];
 
-/// The attitude controller's body rates (deg/s).
+/// The attitude controller's body rates (deg/s), 3.3-dev and later.
 pub const RATE: &str = "RATE";
-pub const RATE_RATES: &[ColumnNames<3>] = &[ColumnNames {
-    names: ["R", "P", "Y"],
-    firmware: "Copter 3.3-dev and later",
-}];
+pub const RATE_RATES: &[[&str; 3]] = &[["R", "P", "Y"]];
 
 /// The time column of a format: its index and the factor to seconds.
 pub fn time_column(format: &DfFormat) -> Option<(usize, f64)> {
@@ -84,9 +58,9 @@ pub fn time_column(format: &DfFormat) -> Option<(usize, f64)> {
 }
 
 /// The columns of the first name set of `table` that `format` has.
-pub fn find<const N: usize>(format: &DfFormat, table: &[ColumnNames<N>]) -> Option<[usize; N]> {
+pub fn find<const N: usize>(format: &DfFormat, table: &[[&str; N]]) -> Option<[usize; N]> {
     table.iter().find_map(|set| {
-        let found: Option<Vec<usize>> = set.names.iter().map(|n| format.column(n)).collect();
+        let found: Option<Vec<usize>> = set.iter().map(|n| format.column(n)).collect();
         found.and_then(|v| v.try_into().ok())
     })
 }
@@ -101,10 +75,10 @@ pub fn imu_instance_of(name: &str) -> Option<u8> {
 }
 
 /// The name sets of `table` for a message: "C1..C4, Ch1..Ch4 or Chan1..Chan4".
-pub fn describe<const N: usize>(table: &[ColumnNames<N>]) -> String {
+pub fn describe<const N: usize>(table: &[[&str; N]]) -> String {
     let sets: Vec<String> = table
         .iter()
-        .map(|s| match s.names.as_slice() {
+        .map(|s| match s.as_slice() {
             [] => String::new(),
             [one] => one.to_string(),
             [first, .., last] => format!("{first}..{last}"),
