@@ -117,7 +117,7 @@ fn diagnose_runs_on_real_dataflash_logs_and_draws_the_timeline() {
     eprintln!("{out}");
     assert!(out.contains("DataFlash binary log (.bin)"), "{out}");
     assert!(
-        out.contains("arming:   unknown (no autopilot HEARTBEAT)"),
+        out.contains("arming:   from the log (HEARTBEAT, or DataFlash EV/ARM records)"),
         "{out}"
     );
     assert!(out.contains("injected: roll_rate:bias@15+5"), "{out}");

@@ -287,12 +287,14 @@ fn the_tlog_names_what_to_try_when_its_gyro_source_is_absent() {
 
 /// What importing one real log must give.
 enum Expect {
-    /// A series: its ticks and valid ticks at 10 Hz, and the rates (Hz) of
-    /// the pwm, attitude and gyro streams.
+    /// A series: its ticks and valid ticks at 10 Hz, the rates (Hz) of the
+    /// pwm, attitude and gyro streams, and its ticks armed and disarmed (from
+    /// HEARTBEAT, or DataFlash EV/ARM records).
     Series {
         ticks: usize,
         valid: usize,
         hz: [f64; 3],
+        armed: [usize; 2],
     },
     /// Refused: the variables it lacks and words of the reason; every other
     /// stream must still be read.
@@ -308,17 +310,17 @@ const MOTORS: &[Var] = &[Var::C1, Var::C2, Var::C3, Var::C4];
 /// (file, firmware and what it has, what its import gives).
 #[rustfmt::skip]
 const REAL_LOGS: &[(&str, &str, Expect)] = &[
-    (TLOG, "MAVLink radio telemetry, RAW_IMU", Series { ticks: 10318, valid: 9351, hz: [2.74, 2.74, 2.77] }),
-    (BIN, "Copter 3.4.6: RCOU C1..C14, IMU+IMU2, TimeUS", Series { ticks: 291, valid: 290, hz: [10.0, 10.0, 25.0] }),
-    (LOG, "Copter 3.1.1 text: RCOU Chan1..Chan8, TimeMS", Series { ticks: 139, valid: 137, hz: [10.0, 10.0, 50.0] }),
-    ("erlerobot_pxf_218_loiter_auto_rtl_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch12, TimeMS", Series { ticks: 3349, valid: 3348, hz: [10.0, 10.0, 50.0] }),
-    ("erlerobot_pxf_103_loiter_rtl_crashcheck_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch12", Series { ticks: 2115, valid: 2114, hz: [10.0, 10.0, 50.0] }),
-    ("erlerobot_pxf_25_repeated_gpsglitch_baroerr_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch12, ATT without ErrRP", Series { ticks: 2107, valid: 2106, hz: [9.98, 9.98, 49.9] }),
-    ("dronekit-la-testdata_log171_pixhawk_ekfcheck_flip_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch4, IMU..IMU3, RATE", Series { ticks: 2425, valid: 2402, hz: [49.1, 9.82, 49.1] }),
-    ("erlerobot_erlebrain_22_highvibe_clipping_quad.bin", "Copter 3.4-rc2: RCOU C1..C14, TimeUS", Series { ticks: 2001, valid: 1999, hz: [9.47, 23.7, 23.7] }),
-    ("erlerobot_erlebrain_24_normalvibe_quad.bin", "Copter 3.4-rc2", Series { ticks: 1980, valid: 1972, hz: [9.40, 23.5, 23.5] }),
-    ("erlerobot_erlebrain3_stab_althold_quad.bin", "Copter 3.4-rc2", Series { ticks: 2650, valid: 2640, hz: [9.39, 23.5, 23.5] }),
-    ("spark404-dataflashlog_rtl_land_segment_highvibeZ_quad.bin", "Copter 3.5+: IMU with GHz/AHz", Series { ticks: 508, valid: 507, hz: [9.89, 9.89, 24.7] }),
+    (TLOG, "MAVLink radio telemetry, RAW_IMU", Series { ticks: 10318, valid: 9351, hz: [2.74, 2.74, 2.77], armed: [4276, 6042] }),
+    (BIN, "Copter 3.4.6: RCOU C1..C14, IMU+IMU2, TimeUS", Series { ticks: 291, valid: 290, hz: [10.0, 10.0, 25.0], armed: [291, 0] }),
+    (LOG, "Copter 3.1.1 text: RCOU Chan1..Chan8, TimeMS", Series { ticks: 139, valid: 137, hz: [10.0, 10.0, 50.0], armed: [139, 0] }),
+    ("erlerobot_pxf_218_loiter_auto_rtl_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch12, TimeMS", Series { ticks: 3349, valid: 3348, hz: [10.0, 10.0, 50.0], armed: [3349, 0] }),
+    ("erlerobot_pxf_103_loiter_rtl_crashcheck_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch12", Series { ticks: 2115, valid: 2114, hz: [10.0, 10.0, 50.0], armed: [2115, 0] }),
+    ("erlerobot_pxf_25_repeated_gpsglitch_baroerr_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch12, ATT without ErrRP", Series { ticks: 2107, valid: 2106, hz: [9.98, 9.98, 49.9], armed: [2107, 0] }),
+    ("dronekit-la-testdata_log171_pixhawk_ekfcheck_flip_quad.bin", "Copter 3.3-dev: RCOU Ch1..Ch4, IMU..IMU3, RATE", Series { ticks: 2425, valid: 2402, hz: [49.1, 9.82, 49.1], armed: [1814, 611] }),
+    ("erlerobot_erlebrain_22_highvibe_clipping_quad.bin", "Copter 3.4-rc2: RCOU C1..C14, TimeUS", Series { ticks: 2001, valid: 1999, hz: [9.47, 23.7, 23.7], armed: [2001, 0] }),
+    ("erlerobot_erlebrain_24_normalvibe_quad.bin", "Copter 3.4-rc2", Series { ticks: 1980, valid: 1972, hz: [9.40, 23.5, 23.5], armed: [1980, 0] }),
+    ("erlerobot_erlebrain3_stab_althold_quad.bin", "Copter 3.4-rc2", Series { ticks: 2650, valid: 2640, hz: [9.39, 23.5, 23.5], armed: [2650, 0] }),
+    ("spark404-dataflashlog_rtl_land_segment_highvibeZ_quad.bin", "Copter 3.5+: IMU with GHz/AHz", Series { ticks: 508, valid: 507, hz: [9.89, 9.89, 24.7], armed: [508, 0] }),
     ("joeydouglas_2014-10-18_20-04-24_pixhawk_noRCOU_multicopter.bin", "Copter 3.1.3: RCOU declared, never logged", Refused { vars: MOTORS, reason: "no RCOU record in this log (its FMT declares RCOU, but none was logged)" }),
 ];
 
@@ -443,7 +445,15 @@ fn check_row(file: &str, expect: &Expect) -> Vec<String> {
     let cfg = ImportConfig::default();
     let result = import_file(&real(file), &cfg);
     match (expect, result) {
-        (Series { ticks, valid, hz }, Ok((series, r))) => {
+        (
+            Series {
+                ticks,
+                valid,
+                hz,
+                armed,
+            },
+            Ok((series, r)),
+        ) => {
             let mut bad = Vec::new();
             if (series.len(), r.valid_ticks) != (*ticks, *valid) {
                 bad.push(format!(
@@ -466,6 +476,12 @@ fn check_row(file: &str, expect: &Expect) -> Vec<String> {
                         g.name()
                     ));
                 }
+            }
+            let arming = r.arming_counts().map(|(a, d)| [a, d]);
+            if arming != Some(*armed) {
+                bad.push(format!(
+                    "armed/disarmed ticks {arming:?}, expected {armed:?}"
+                ));
             }
             bad.extend(plausibility(&series));
             bad

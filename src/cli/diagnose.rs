@@ -438,9 +438,9 @@ fn header(
     let arming = if args.ignore_arming {
         "ignored (--ignore-arming): every tick diagnosed"
     } else if arming {
-        "from the autopilot's HEARTBEATs: disarmed stretches are idle"
+        "from the log (HEARTBEAT, or DataFlash EV/ARM records): disarmed stretches are idle"
     } else {
-        "unknown (no autopilot HEARTBEAT): every tick diagnosed"
+        "unknown (no HEARTBEAT or arming record): every tick diagnosed"
     };
     let _ = writeln!(o, "arming:   {arming}");
     for f in &args.faults {

@@ -250,6 +250,14 @@ pub fn render(r: &ImportReport) -> String {
             s.t0_s + (s.len.saturating_sub(1)) as f64 / cfg.resample.rate_hz
         );
     }
+    let _ = match r.arming_counts() {
+        Some((armed, disarmed)) => writeln!(
+            o,
+            "arming:   {armed} of {} ticks armed, {disarmed} disarmed (left out of training and evaluation)",
+            r.ticks
+        ),
+        None => writeln!(o, "arming:   unknown (no HEARTBEAT or arming record): every tick is used"),
+    };
     if r.missing.is_empty() {
         let _ = writeln!(o, "variables: all 16 derived");
     } else {

@@ -51,6 +51,15 @@ pub const IMU_ACCEL: &[[&str; 3]] = &[["AccX", "AccY", "AccZ"]];
 pub const RATE: &str = "RATE";
 pub const RATE_RATES: &[[&str; 3]] = &[["R", "P", "Y"]];
 
+/// Arming: EV records (every generation; `Id` 10 armed, 11 disarmed) and,
+/// from 4.0, ARM records (`ArmState` 1 or 0).
+pub const EV: &str = "EV";
+pub const EV_ID: &str = "Id";
+pub const EV_ARMED: f64 = 10.0;
+pub const EV_DISARMED: f64 = 11.0;
+pub const ARM: &str = "ARM";
+pub const ARM_STATE: &str = "ArmState";
+
 /// The time column of a format: its index and the factor to seconds.
 pub fn time_column(format: &DfFormat) -> Option<(usize, f64)> {
     TIME.iter()

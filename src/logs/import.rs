@@ -16,6 +16,7 @@ use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 use mavlink::{MavHeader, Message};
 
 use super::dataflash::{DataflashReader, DfItem, DfSource, DfStats, FMT_TYPE, HEAD};
+use super::dataflash_arming::DfArming;
 use super::dataflash_extract::{DfConfig, DfExtractStats, DfExtractor, DfRateSource};
 use super::dataflash_names as names;
 use super::dataflash_text::DataflashTextReader;
@@ -115,10 +116,10 @@ pub struct ImportReport {
     /// readings are in `extract`/`dataflash_extract`).
     pub non_finite: BTreeMap<String, u64>,
     pub missing: Vec<Missing>,
-    /// The vehicle's arming state at each tick, from its autopilot's
-    /// HEARTBEATs (None before the first); None for a log without them (a
-    /// DataFlash log, or no HEARTBEAT from the autopilot). Read in the same
-    /// pass as the ticks, so it lines up with them.
+    /// The vehicle's arming state at each tick: from its autopilot's
+    /// HEARTBEATs (None before the first), or from a DataFlash log's EV and
+    /// ARM records ([`super::dataflash_arming`]); None for a log without
+    /// either. Read in the same pass as the ticks, so it lines up with them.
     #[serde(skip)]
     pub armed: Option<Vec<Option<bool>>>,
 }
@@ -145,6 +146,14 @@ impl ImportReport {
             missing: Vec::new(),
             armed: None,
         }
+    }
+
+    /// Ticks the log says were armed, and disarmed; `None` when it says
+    /// nothing of arming.
+    pub fn arming_counts(&self) -> Option<(usize, usize)> {
+        let armed = self.armed.as_ref()?;
+        let count = |state| armed.iter().filter(|a| **a == Some(state)).count();
+        Some((count(true), count(false)))
     }
 
     /// Time the log spans, first to last stamp.
@@ -321,6 +330,7 @@ fn scan_dataflash<S: DfSource>(
     let mut series = SeriesBuilder::new(source, &cfg.resample);
     let mut resampler = resampler(&cfg.resample);
     let mut extractor = DfExtractor::new(cfg.dataflash.clone());
+    let mut arming = DfArming::default();
     let mut obs = Vec::new();
     // Names the FMT records declare, to tell "declared, never logged" from
     // "not in this firmware's log at all".
@@ -336,12 +346,14 @@ fn scan_dataflash<S: DfSource>(
             }
         }
         *report.messages.entry(format.name.clone()).or_default() += 1;
+        arming.push(format, &msg);
         extractor.push(format, &msg, &mut obs);
         for o in obs.drain(..) {
             report.stamp(o.t_s);
             resampler.push(o);
             while let Some(tick) = resampler.poll() {
                 series.take(tick);
+                arming.tick();
             }
         }
     }
@@ -349,7 +361,9 @@ fn scan_dataflash<S: DfSource>(
     report.dataflash = Some(reader.stats().clone());
     report.dataflash_extract = Some(extractor.stats().clone());
     report.missing = missing_dataflash(&resampler, &report, &declared, &cfg.dataflash);
-    Ok(series.finish(report, resampler.stats()))
+    let (series, mut report) = series.finish(report, resampler.stats());
+    report.armed = arming.finish();
+    Ok((series, report))
 }
 
 /// The MAVLink side of an import: counts, then the daemon's pipeline.

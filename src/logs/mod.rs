@@ -5,10 +5,12 @@
 //!   [`read_ahead`] the buffered reader they share.
 //! - [`dataflash_extract`]: DataFlash message → observations, as
 //!   `telemetry::extract` does for MAVLink; [`dataflash_names`] what each
-//!   ArduCopter generation calls the messages and columns it reads.
+//!   ArduCopter generation calls the messages and columns it reads;
+//!   [`dataflash_arming`] the arming state from EV and ARM records.
 //! - [`import`]: a whole log or a message list → `FlightSeries` + report.
 //! - [`series_csv`]: a `FlightSeries` as CSV, written and read back.
 pub mod dataflash;
+pub mod dataflash_arming;
 pub mod dataflash_extract;
 pub mod dataflash_names;
 pub mod dataflash_text;
