@@ -78,12 +78,60 @@ pub fn simulate_batch(batch: &SimBatch, progress: bool) -> Result<Vec<FlightSeri
     Ok(out)
 }
 
-/// A user's log (.tlog, DataFlash .bin or text .log) as a series.
+/// A user's log (.tlog, DataFlash .bin or text .log) as a series. Ticks the
+/// log says were disarmed are marked invalid, as for simulated flights: the
+/// daemon does not diagnose a parked vehicle, so no window is made of them.
 pub fn from_log(path: &Path, import_cfg: &ImportConfig) -> Result<FlightSeries> {
-    let (series, report) = import::import_file(path, import_cfg)
+    let (mut series, report) = import::import_file(path, import_cfg)
         .with_context(|| format!("importing {}", path.display()))?;
     for p in report.problems() {
         tracing::warn!("{}: {p}", path.display());
     }
+    let disarmed = mark_disarmed_invalid(&mut series, report.armed.as_deref());
+    if disarmed > 0 {
+        tracing::info!(
+            "{}: {disarmed} of {} ticks disarmed, left out",
+            path.display(),
+            series.len()
+        );
+    }
     Ok(series)
+}
+
+/// Marks the ticks whose arming state is known to be disarmed invalid;
+/// returns how many were valid before.
+fn mark_disarmed_invalid(series: &mut FlightSeries, armed: Option<&[Option<bool>]>) -> usize {
+    let mut n = 0;
+    for (valid, armed) in series.valid.iter_mut().zip(armed.unwrap_or_default()) {
+        if *armed == Some(false) && *valid {
+            *valid = false;
+            n += 1;
+        }
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn disarmed_ticks_are_left_out_and_unknown_ones_kept() {
+        let mut s = FlightSeries {
+            rate_hz: 10.0,
+            samples: vec![[0.0; crate::variables::N_VARS]; 5],
+            valid: vec![true, true, false, true, true],
+            ..FlightSeries::default()
+        };
+        let armed = [None, Some(false), Some(false), Some(true), Some(false)];
+        assert_eq!(mark_disarmed_invalid(&mut s, Some(&armed)), 2);
+        assert_eq!(s.valid, [true, false, false, true, false]);
+        // A log without arming state keeps every tick.
+        let mut t = FlightSeries {
+            valid: vec![true; 3],
+            ..FlightSeries::default()
+        };
+        assert_eq!(mark_disarmed_invalid(&mut t, None), 0);
+        assert_eq!(t.valid, [true; 3]);
+    }
 }
