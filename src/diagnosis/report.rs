@@ -66,6 +66,13 @@ fn fault_text(class: FaultClass, var: crate::variables::Var, confidence: f32) ->
 /// request for the diagnosis is answered with.
 pub fn describe(state: &State) -> (MavSeverity, String) {
     match state {
+        // A full window still in WARMUP: no tick has been confident either
+        // way yet (healthy below the clear threshold, no fault above the
+        // alarm threshold). Saying "warming up (100/100)" there hid it.
+        State::Warmup { fill, len } if fill >= len && *len > 0 => (
+            MavSeverity::MAV_SEVERITY_INFO,
+            "undecided: model not confident".to_string(),
+        ),
         State::Warmup { fill, len } => (
             MavSeverity::MAV_SEVERITY_INFO,
             format!("warming up ({fill}/{len})"),
@@ -301,6 +308,20 @@ mod tests {
             );
             assert_eq!(text(&state_statustext("uavdiag", s)).1, full);
         }
+    }
+
+    #[test]
+    fn a_full_window_without_a_confident_tick_is_undecided_not_warming_up() {
+        let (_, filling) = describe(&State::Warmup { fill: 99, len: 100 });
+        assert_eq!(filling, "warming up (99/100)");
+        let (_, full) = describe(&State::Warmup {
+            fill: 100,
+            len: 100,
+        });
+        assert_eq!(full, "undecided: model not confident");
+        // Before the window length is known: still warming up.
+        let (_, unknown) = describe(&State::Warmup { fill: 0, len: 0 });
+        assert_eq!(unknown, "warming up (0/0)");
     }
 
     #[test]
