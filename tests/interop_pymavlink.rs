@@ -10,67 +10,13 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader, Read};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
-use std::time::{Duration, Instant};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
+use common::child::{lines, python, wait};
 use common::e2e::{write_model, TempDir};
 use uavdiag::classes::FaultClass;
-
-/// A Python interpreter that can import pymavlink.
-fn python() -> PathBuf {
-    let mut tried = Vec::new();
-    let candidates = std::env::var_os("UAVDIAG_PYTHON")
-        .map(PathBuf::from)
-        .into_iter()
-        .chain([PathBuf::from("python3")]);
-    for py in candidates {
-        let ok = Command::new(&py)
-            .args(["-c", "import pymavlink.dialects.v20.ardupilotmega"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success());
-        if ok {
-            return py;
-        }
-        tried.push(py.display().to_string());
-    }
-    panic!(
-        "no Python with pymavlink (tried {tried:?}): run ./test.sh, which installs \
-         tests/python/requirements.txt into .venv and sets UAVDIAG_PYTHON"
-    );
-}
-
-/// Reads a child's pipe on a thread, line by line, into a channel.
-fn lines(pipe: impl Read + Send + 'static) -> mpsc::Receiver<String> {
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(pipe).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                return;
-            }
-        }
-    });
-    rx
-}
-
-/// Waits for `child` to exit, killing it after `timeout`.
-fn wait(child: &mut Child, timeout: Duration, what: &str) -> std::process::ExitStatus {
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        if t0.elapsed() > timeout {
-            let _ = child.kill();
-            panic!("{what} did not finish within {timeout:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
 
 fn write_config(path: &Path, port: u16, model: &Path) {
     let text = format!(

@@ -4,10 +4,12 @@ as a ground station (system 255, component 190) written with pymavlink.
 
 It connects to SITL's SERIAL0 (--connect, e.g. tcp:127.0.0.1:5760), waits
 for the EKF and a 3D GPS fix, switches to GUIDED, arms, takes off, hovers,
-then flies a square with SET_POSITION_TARGET_LOCAL_NED. --fault-after
-vehicle seconds after arming it sets one SIM_ parameter (--fault NAME=VALUE,
-e.g. SIM_GYR1_BIAS_X=0.2), flies on for --fly-after vehicle seconds and
-lands (LAND mode, waits for the disarm).
+then flies a square with SET_POSITION_TARGET_LOCAL_NED. It sets one SIM_
+parameter (--fault NAME=VALUE, e.g. SIM_GYR1_BIAS_X=0.2) --fault-after
+vehicle seconds after the watched component first diagnoses (diag_state
+healthy or fault: a loaded machine can stretch its warm-up), or
+--fault-latest seconds after arming at the latest; flies on for --fly-after
+vehicle seconds and lands (LAND mode, waits for the disarm).
 
 On the same connection it records what reaches a ground station: the
 autopilot's STATUSTEXTs, and every message of the companion component
@@ -69,6 +71,7 @@ class Flight:
         self.watched = Counter()  # watched component's message types
         self.watched_status = None
         self.named = {}
+        self.diagnosing_ms = None  # vehicle time the watched component first diagnosed
         self.param_echo = {}
         self.acks = {}
         self.conn = self.connect()
@@ -144,6 +147,8 @@ class Flight:
         elif t == "STATUSTEXT":
             self.emit("watched_statustext", text=m.text, severity=m.severity)
         elif t == "NAMED_VALUE_INT" and m.name in NAMED_TRACKED:
+            if m.name == "diag_state" and m.value in (1, 2) and self.diagnosing_ms is None:
+                self.diagnosing_ms = m.time_boot_ms
             if self.named.get(m.name) != m.value:
                 self.named[m.name] = m.value
                 self.emit("watched_named", name=m.name, value=m.value,
@@ -213,6 +218,12 @@ class Flight:
                 return before
         raise Failed(f"PARAM_SET {name}={value}: no matching PARAM_VALUE")
 
+    def fault_due_ms(self, armed_ms):
+        latest = armed_ms + self.args.fault_latest * 1000
+        if self.diagnosing_ms is None:
+            return latest
+        return min(latest, self.diagnosing_ms + self.args.fault_after * 1000)
+
     # -- the flight ----------------------------------------------------------
 
     def run(self):
@@ -237,7 +248,6 @@ class Flight:
         self.fly_for(2.0)
         square = [(a.side, 0), (a.side, a.side), (0, a.side), (0, 0)]
         leg = 0
-        fault_at_ms = armed_ms + a.fault_after * 1000
         fault_ms = None
         while True:
             north, east = square[leg % len(square)]
@@ -245,7 +255,7 @@ class Flight:
             leg += 1
             leg_end = self.now_ms + a.leg * 1000
             while self.now_ms < leg_end:
-                if fault_ms is None and self.now_ms >= fault_at_ms:
+                if fault_ms is None and self.now_ms >= self.fault_due_ms(armed_ms):
                     name, value = a.fault
                     fault_ms = self.set_param(name, value)
                     self.emit("fault_set", name=name, value=value, set_ms=fault_ms)
@@ -274,8 +284,10 @@ def main():
     p.add_argument("--connect", required=True, help="pymavlink connection string to SERIAL0")
     p.add_argument("--sysid", type=int, default=1, help="the autopilot's system id")
     p.add_argument("--fault", type=fault_arg, required=True, help="SIM_NAME=VALUE")
-    p.add_argument("--fault-after", type=float, default=30.0,
-                   help="vehicle seconds from arming to the fault")
+    p.add_argument("--fault-after", type=float, default=20.0,
+                   help="vehicle seconds from the first diagnosis to the fault")
+    p.add_argument("--fault-latest", type=float, default=90.0,
+                   help="vehicle seconds from arming to the fault at the latest")
     p.add_argument("--fly-after", type=float, default=20.0,
                    help="vehicle seconds flown after the fault before landing")
     p.add_argument("--alt", type=float, default=10.0, help="take-off altitude, m")
