@@ -23,13 +23,17 @@ for log in "$DIR"/*; do
   case "$log" in *.tlog|*.bin|*.log) ;; *) continue ;; esac
   name=$(basename "$log")
   if ! "$BIN" diagnose "$log" --model "$MODEL" --json "$OUT/$name.diagnose.json" > "$OUT/$name.diagnose.txt" 2>&1; then
-    printf '%-58s refused: %s\n' "$name" "$(grep -m1 -o 'cannot be imported.*' "$OUT/$name.diagnose.txt" | cut -c1-90)"
+    printf '%-58s refused: %s\n' "$name" "$(tail -1 "$OUT/$name.diagnose.txt" | sed 's/.*: \([a-z0-9, ]*: \)/\1/' | cut -c1-100)"
     continue
   fi
   reports=$(grep -oE '[0-9]+ fault report' "$OUT/$name.diagnose.txt" | grep -oE '^[0-9]+')
   armed=$("$BIN" inspect "$log" | grep -oE '^arming: +[0-9]+' | grep -oE '[0-9]+$')
   "$BIN" eval "$MODEL" --flights 0 --log "$log" --faults-per-flight 20 --fault-seed 30000 \
     --json "$OUT/$name.eval.json" > "$OUT/$name.eval.txt" 2>&1
+  if grep -q '^accuracy [0-9.]* over 0 windows' "$OUT/$name.eval.txt"; then
+    printf '%-58s %8s %8s  no window of 100 valid ticks to evaluate\n' "$name" "$(awk "BEGIN{print ${armed:-0}/10}")" "${reports:-?}"
+    continue
+  fi
   acc=$(grep -m1 -oE '^accuracy [0-9.]+' "$OUT/$name.eval.txt" | grep -oE '[0-9.]+$')
   var=$(grep -m1 -oE '^faulty-variable accuracy [0-9.]+' "$OUT/$name.eval.txt" | grep -oE '[0-9.]+$')
   alarms=$(grep -m1 -oE 'healthy windows alarmed above threshold: [0-9]+' "$OUT/$name.eval.txt" | grep -oE '[0-9]+$')
