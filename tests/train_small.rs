@@ -382,3 +382,94 @@ fn fresh_flights_every_epoch_train_fold_and_calibrate() {
     assert_eq!(conf.reliability.total(), ds.examples.len());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `--train-log`: a real log that only trains (faulted afresh every epoch
+/// beside the new flights, never validated on), named in the provenance;
+/// refused, with the reason, where there are no per-epoch flights.
+#[test]
+fn train_logs_join_every_epoch_and_never_validation() {
+    let dir = std::env::temp_dir().join(format!("uavdiag-train-log-{}", std::process::id()));
+    let log = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/real/forum_log_0038_mechanical_failure_quad.bin");
+    assert!(log.exists(), "{} missing", log.display());
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_uavdiag"))
+            .args([
+                "train",
+                "--flights",
+                "2",
+                "--seed",
+                "520",
+                "--duration",
+                "30",
+            ])
+            .args([
+                "--val-fraction",
+                "1.0",
+                "--stride",
+                "40",
+                "--healthy-stride",
+                "40",
+            ])
+            .args([
+                "--faults-per-flight",
+                "2",
+                "--epochs",
+                "1",
+                "--patience",
+                "0",
+            ])
+            .args(["--quiet", "--train-log"])
+            .arg(&log)
+            .args(extra)
+            .arg("--out")
+            .arg(dir.join("m.safetensors"))
+            .env("RAYON_NUM_THREADS", "1")
+            .output()
+            .unwrap()
+    };
+    let refused = run(&[]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("--train-log needs --epoch-flights"), "{err}");
+
+    let out = run(&["--epoch-flights", "1", "--epoch-seed", "72000"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = Diagnoser::load(dir.join("m.safetensors")).unwrap();
+    let data = &m.meta().provenance.data;
+    assert!(
+        data.contains("training only: ") && data.contains("forum_log_0038"),
+        "{data}"
+    );
+    // Validation is exactly the two simulated flights' windows (the same
+    // flights and cuts built here): none of the log's.
+    let sim = flights::simulate_batch(
+        &SimBatch {
+            seeds: 520..522,
+            duration_s: 30.0,
+            profiles: vec![Profile::Manual, Profile::Mission, Profile::Mixed],
+            rate_hz: 10.0,
+        },
+        false,
+    )
+    .unwrap();
+    let cuts = DatasetConfig {
+        stride: 40,
+        healthy_stride: 40,
+        faults_per_flight: 2,
+        seed: 1,
+        ..DatasetConfig::onboard()
+    };
+    let expected = Dataset::build(&sim, &cuts).unwrap().len();
+    assert!(expected > 0);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains(&format!("validation ({expected} windows")),
+        "expected {expected} validation windows: {stdout}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -104,6 +104,11 @@ pub struct TrainArgs {
     /// training flights afresh.
     #[arg(long, default_value_t = 0)]
     pub epoch_flights: u64,
+    /// Real logs that only ever train (with --epoch-flights): every epoch
+    /// faults them afresh beside its new flights; none of their windows is
+    /// used for validation, which stays on the fixed flights.
+    #[arg(long = "train-log")]
+    pub train_logs: Vec<PathBuf>,
     /// First seed of the per-epoch flights: epoch e flies
     /// SEED + (e − 1)·epoch-flights onwards. Keep it away from the seeds you
     /// evaluate on.
@@ -235,8 +240,12 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
     };
     let provenance = Provenance {
         data: format!(
-            "{}; protocol {:?}, {} windows",
+            "{}{}; protocol {:?}, {} windows",
             args.source.describe(),
+            args.train_logs
+                .iter()
+                .map(|l| format!("; training only: {}", l.display()))
+                .collect::<String>(),
             ds_cfg.protocol,
             ds.len()
         ),
@@ -245,8 +254,16 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         date: today(),
         metrics: serde_json::Value::Null,
     };
-    let fixed_train: Vec<FlightSeries> =
+    anyhow::ensure!(
+        args.train_logs.is_empty() || args.epoch_flights > 0,
+        "--train-log needs --epoch-flights (without it, give the logs as --log: they are split with the other flights)"
+    );
+    let mut fixed_train: Vec<FlightSeries> =
         train_flights.iter().map(|&i| flights[i].clone()).collect();
+    let import_cfg = args.source.import.config();
+    for log in &args.train_logs {
+        fixed_train.push(crate::training::flights::from_log(log, &import_cfg)?);
+    }
     let epoch_data = EpochData {
         flights: args.epoch_flights,
         first_seed: args.epoch_seed,
