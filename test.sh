@@ -22,6 +22,9 @@ if ! command -v systemd-analyze >/dev/null 2>&1; then
   fi
 fi
 
+# A cold CI checkout gains nothing from incremental caches (1 GB more disk).
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
+
 cargo fmt --all -- --check
 cargo clippy --all-targets --locked -- -D warnings
 cargo test --locked "$@"
