@@ -9,6 +9,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 pub use crate::cli::flight_source::{DatasetArgs, FlightSource};
+use crate::model::arch::{Arch, ArchSpec, Classifier, WindowClassifier};
 use crate::model::{self, ModelConfig, Provenance, TemporalPadding};
 use crate::series::FlightSeries;
 use crate::training::baseline::cpu_time;
@@ -58,6 +59,13 @@ pub struct TrainArgs {
     /// Where to write the model.
     #[arg(short, long, default_value = "models/stdgcn.safetensors")]
     pub out: PathBuf,
+    /// The network: the STDGCN, or one of the six the paper compares it
+    /// with (dnn, rnn, gru, lstm, cnn, lenet; sizes in models/README.md),
+    /// trained the same way. The STDGCN's options (--padding, --no-graph,
+    /// --no-difference, --node-bias, --node-loss, --scale-orders,
+    /// --calibrate, --bn-refresh, --init) do not apply to the others.
+    #[arg(long, default_value = "stdgcn")]
+    pub arch: Arch,
     #[arg(long, default_value_t = 50)]
     pub epochs: usize,
     #[arg(long, default_value_t = 32)]
@@ -162,6 +170,19 @@ pub enum PaddingArg {
 
 pub fn run_train(args: TrainArgs) -> Result<()> {
     let started = std::time::Instant::now();
+    if args.arch != Arch::Stdgcn {
+        let stdgcn_only = [
+            ("--no-graph", args.no_graph),
+            ("--no-difference", args.no_difference),
+            ("--node-bias", args.node_bias),
+        ];
+        if let Some((flag, _)) = stdgcn_only.iter().find(|(_, on)| *on) {
+            bail!(
+                "{flag} applies to the STDGCN only, not to --arch {}",
+                args.arch
+            );
+        }
+    }
     let flights = args.source.load(!args.quiet)?;
     let ds_cfg = args.dataset.config();
     let ds = Dataset::build(&flights, &ds_cfg)?;
@@ -218,6 +239,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         calibrate: args.calibrate,
         input_squash: args.squash,
         bn_refresh_batches: args.bn_refresh,
+        arch: ArchSpec::default_for(args.arch),
         ..TrainConfig::default()
     };
     let out_dir = args
@@ -281,8 +303,8 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         args.source.rate(),
         provenance,
     )?;
-    let diag = trained.diagnoser()?;
-    let val = train::evaluate(&diag, &ds, &val_ex, 0.9)?;
+    let classifier = trained.classifier()?;
+    let val = train::evaluate(&classifier, &ds, &val_ex, 0.9)?;
     println!(
         "validation ({} windows of held-out flights):\n{}",
         val_ex.len(),
@@ -363,8 +385,7 @@ pub struct EvalArgs {
 pub fn run_eval(args: EvalArgs) -> Result<()> {
     let mut models = Vec::with_capacity(args.models.len());
     for path in &args.models {
-        let diag =
-            model::Diagnoser::load(path).with_context(|| format!("loading {}", path.display()))?;
+        let diag = Classifier::load(path).with_context(|| format!("loading {}", path.display()))?;
         if (diag.meta().rate_hz - args.source.rate()).abs() > 1e-9 {
             bail!(
                 "model {} was trained at {} Hz, the flights would be resampled at {} Hz (--rate)",
@@ -386,6 +407,8 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
     let ds = Dataset::build(&flights, &args.dataset.config())?;
     let mut results = Vec::with_capacity(models.len());
     let mut cpu_ms = Vec::with_capacity(models.len() + 1);
+    let mut costs: Vec<Option<ModelCost>> =
+        models.iter().map(|(_, d)| Some(ModelCost::of(d))).collect();
     for (path, diag) in &models {
         let (conf, cpu) =
             cpu_time::measure(|| train::evaluate(diag, &ds, &ds.examples, args.alarm_threshold))?;
@@ -448,9 +471,11 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         });
         names.push(BASELINE_NAME.to_string());
         results.push(conf);
+        costs.push(None);
     }
     if names.len() > 1 {
-        println!("{}", comparison_table(&names, &results, &cpu_ms));
+        println!("{}", comparison_table(&names, &results, &cpu_ms, &costs));
+        println!("{}", per_class_f1_table(&names, &results));
     }
     if let Some(p) = &args.json {
         let per_model: Vec<serde_json::Value> = models
@@ -458,8 +483,14 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
             .zip(&results)
             .zip(&cpu_ms)
             .map(|(((path, diag), conf), cpu)| {
+                let cost = ModelCost::of(diag);
                 serde_json::json!({
                     "model": path.display().to_string(),
+                    "arch": diag.arch(),
+                    "variable_head": diag.has_variable_head(),
+                    "parameters": cost.parameters,
+                    "multiply_adds": cost.multiply_adds,
+                    "train_seconds": cost.train_seconds,
                     "padding": diag.meta().config.temporal_padding,
                     "cpu_ms_per_window": cpu,
                     "metrics": summary(conf),
@@ -501,12 +532,41 @@ fn per_window_ms(cpu_seconds: f64, windows: usize) -> f64 {
     1e3 * cpu_seconds / windows.max(1) as f64
 }
 
+/// What a model costs: counted parameters and multiply-adds per window,
+/// and its training time as its file records it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelCost {
+    pub parameters: u64,
+    pub multiply_adds: u64,
+    /// `provenance.metrics.train_seconds` (wall time of the training loop),
+    /// when the file has it.
+    pub train_seconds: Option<f64>,
+}
+
+impl ModelCost {
+    pub fn of(c: &Classifier) -> ModelCost {
+        let (parameters, multiply_adds) = c.cost();
+        ModelCost {
+            parameters,
+            multiply_adds,
+            train_seconds: c.meta().provenance.metrics["train_seconds"].as_f64(),
+        }
+    }
+}
+
 /// One line per model, on the same windows; `cpu_ms` is each one's process
-/// CPU per window scored (features included for the baseline).
-pub fn comparison_table(names: &[String], results: &[Confusion], cpu_ms: &[f64]) -> String {
+/// CPU per window scored (features included for the baseline), `costs` its
+/// size (none for the baseline). "-" where a model has no such figure (no
+/// faulty-variable head, no recorded training time).
+pub fn comparison_table(
+    names: &[String],
+    results: &[Confusion],
+    cpu_ms: &[f64],
+    costs: &[Option<ModelCost>],
+) -> String {
     let width = names.iter().map(|n| n.len()).max().unwrap_or(5).max(5);
     let mut s = format!(
-        "comparison on the same {} windows\n{:<width$} {:>9} {:>9} {:>9} {:>9} {:>10} {:>15} {:>11}\n",
+        "comparison on the same {} windows\n{:<width$} {:>9} {:>9} {:>9} {:>9} {:>10} {:>15} {:>11} {:>10} {:>9} {:>9}\n",
         results.first().map_or(0, |c| c.total()),
         "model",
         "accuracy",
@@ -515,9 +575,20 @@ pub fn comparison_table(names: &[String], results: &[Confusion], cpu_ms: &[f64])
         "macro F1",
         "variable",
         "healthy alarms",
-        "CPU ms/win"
+        "CPU ms/win",
+        "params",
+        "M MACs",
+        "train s",
     );
     for (i, (name, c)) in names.iter().zip(results).enumerate() {
+        let cost = costs.get(i).copied().flatten();
+        let params = cost.map_or("-".to_string(), |c| c.parameters.to_string());
+        let macs = cost.map_or("-".to_string(), |c| {
+            format!("{:.2}", c.multiply_adds as f64 / 1e6)
+        });
+        let train_s = cost
+            .and_then(|c| c.train_seconds)
+            .map_or("-".to_string(), |t| format!("{t:.0}"));
         let var = if c.var_total > 0 {
             format!("{:.4}", c.var_accuracy())
         } else {
@@ -527,13 +598,31 @@ pub fn comparison_table(names: &[String], results: &[Confusion], cpu_ms: &[f64])
             .get(i)
             .map_or("-".to_string(), |ms| format!("{ms:.3}"));
         s.push_str(&format!(
-            "{name:<width$} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {var:>10} {:>15} {cpu:>11}\n",
+            "{name:<width$} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {var:>10} {:>15} {cpu:>11} {params:>10} {macs:>9} {train_s:>9}\n",
             c.accuracy(),
             c.macro_precision(),
             c.macro_recall(),
             c.macro_f1(),
             c.healthy_alarms
         ));
+    }
+    s
+}
+
+/// Per-class F1 of every model on the same windows, one line per model.
+pub fn per_class_f1_table(names: &[String], results: &[Confusion]) -> String {
+    let width = names.iter().map(|n| n.len()).max().unwrap_or(5).max(5);
+    let mut s = format!("per-class F1\n{:<width$}", "model");
+    for c in crate::classes::names() {
+        s.push_str(&format!(" {c:>8}"));
+    }
+    s.push('\n');
+    for (name, c) in names.iter().zip(results) {
+        s.push_str(&format!("{name:<width$}"));
+        for m in c.per_class() {
+            s.push_str(&format!(" {:>8.4}", m.f1));
+        }
+        s.push('\n');
     }
     s
 }
@@ -627,7 +716,12 @@ mod tests {
             "same.safetensors".to_string(),
             "valid.safetensors".to_string(),
         ];
-        let t = comparison_table(&names, &[a, b], &[0.5, 1.25]);
+        let cost = ModelCost {
+            parameters: 1234,
+            multiply_adds: 5_600_000,
+            train_seconds: None,
+        };
+        let t = comparison_table(&names, &[a, b], &[0.5, 1.25], &[None, Some(cost)]);
         let lines: Vec<&str> = t.lines().collect();
         assert!(lines[0].contains("same 2 windows"), "{t}");
         assert!(lines[2].starts_with("same.safetensors") && lines[2].contains("1.0000"));
@@ -642,7 +736,10 @@ mod tests {
                 "0.0000",
                 "0.0000",
                 "1",
-                "1.250"
+                "1.250",
+                "1234",
+                "5.60",
+                "-"
             ]
         );
     }

@@ -1,10 +1,12 @@
 //! The inference API: a loaded model in eval mode, its metadata and Â.
 
+use std::collections::HashMap;
 use std::path::Path;
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarBuilder;
 
+use super::arch::Arch;
 use super::error::ModelError;
 use super::network::{a_hat, Stdgcn};
 use super::output::Inference;
@@ -24,8 +26,29 @@ pub struct Diagnoser {
 
 impl Diagnoser {
     /// Loads and checks a weights file (see [`weights::load`]).
+    /// Refuses a file of another architecture (see [`ModelError::WrongArch`]).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelError> {
+        let path = path.as_ref();
         let (meta, tensors) = weights::load(path)?;
+        Self::from_tensors(meta, tensors, &path.display().to_string())
+    }
+
+    /// From a loaded and checked file (see [`weights::load`]); `origin` names
+    /// it in errors.
+    pub fn from_tensors(
+        meta: ModelMeta,
+        tensors: HashMap<String, Tensor>,
+        origin: &str,
+    ) -> Result<Self, ModelError> {
+        if meta.arch != Arch::Stdgcn {
+            return Err(ModelError::WrongArch {
+                origin: origin.into(),
+                arch: meta.arch,
+                runner: "the diagnoser (daemon, diagnose, demo)",
+                why: "the others have no faulty-variable head and no streaming runner \
+                      (`uavdiag eval` compares them)",
+            });
+        }
         let dev = Device::Cpu;
         let a_hat = a_hat(meta.config.use_graph, &dev)?;
         let vb = VarBuilder::from_tensors(tensors, DType::F32, &dev);

@@ -23,6 +23,22 @@ pub enum ModelError {
     Foreign { origin: String },
     #[error("{origin}: the `uavdiag` metadata is not valid: {reason}")]
     BadMetadata { origin: String, reason: String },
+    #[error(
+        "{origin} holds a network of architecture `{found}`, which this build of uavdiag \
+         does not know (it knows {known})"
+    )]
+    UnknownArch {
+        origin: String,
+        found: String,
+        known: String,
+    },
+    #[error("{origin} holds a `{arch}` network; {runner} runs only the STDGCN (`stdgcn`): {why}")]
+    WrongArch {
+        origin: String,
+        arch: super::arch::Arch,
+        runner: &'static str,
+        why: &'static str,
+    },
     #[error("weights metadata `{field}` does not match this build of uavdiag: expected {expected}, found {found}")]
     Mismatch {
         field: &'static str,

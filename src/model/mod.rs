@@ -20,6 +20,7 @@
 //!   `head_channels → 1` shared by all nodes on the pooled features.
 
 pub mod alloc_tuning;
+pub mod arch;
 pub mod config;
 pub mod diagnoser;
 pub mod difference;
@@ -49,6 +50,7 @@ pub mod stream_kernel;
 pub mod output;
 pub use output::Inference;
 
+pub use arch::{Arch, ArchSizes, ArchSpec, Classifier};
 pub use config::{ModelConfig, TemporalPadding};
 pub use diagnoser::Diagnoser;
 pub use engine::{Engine, EngineError, EngineInput, InferError, Streaming};

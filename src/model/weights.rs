@@ -15,6 +15,7 @@ use candle_nn::{VarBuilder, VarMap};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 
+use super::arch::{Arch, ArchNet, ArchSizes, ArchSpec};
 use super::config::ModelConfig;
 use super::error::ModelError;
 use super::network::{a_hat, Stdgcn};
@@ -71,7 +72,16 @@ pub struct ModelMeta {
     pub input_squash: Option<f32>,
     /// [`AssociationGraph::to_text`] of the graph the model was trained with.
     pub graph_edges: String,
+    /// The STDGCN's hyper-parameters. A comparison network (`arch` other
+    /// than stdgcn) uses only its window, variables and classes.
     pub config: ModelConfig,
+    /// Which network the tensors are (files written before the choice
+    /// existed hold the STDGCN).
+    #[serde(default)]
+    pub arch: Arch,
+    /// The layer sizes of a comparison network; absent for the STDGCN.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arch_sizes: Option<ArchSizes>,
     pub provenance: Provenance,
 }
 
@@ -97,8 +107,24 @@ impl ModelMeta {
             input_squash: None,
             graph_edges: AssociationGraph::for_model(config.use_graph).to_text(),
             config,
+            arch: Arch::Stdgcn,
+            arch_sizes: None,
             provenance,
         }
+    }
+
+    /// The comparison network the tensors are, `None` for the STDGCN.
+    pub fn arch_spec(&self) -> Option<ArchSpec> {
+        self.arch_sizes.clone().map(|sizes| ArchSpec {
+            arch: self.arch,
+            sizes,
+        })
+    }
+
+    /// Makes this the metadata of the comparison network `spec`.
+    pub fn set_arch(&mut self, spec: Option<&ArchSpec>) {
+        self.arch = spec.map_or(Arch::Stdgcn, |s| s.arch);
+        self.arch_sizes = spec.map(|s| s.sizes.clone());
     }
 
     /// The input squashing of variable `k` (see [`Self::input_squash`]),
@@ -133,6 +159,28 @@ impl ModelMeta {
         }
         if let Err(e) = self.config.validate() {
             return mismatch("config", "a valid model configuration".into(), e);
+        }
+        match (self.arch, &self.arch_sizes) {
+            (Arch::Stdgcn, None) => {}
+            (Arch::Stdgcn, Some(s)) => {
+                return mismatch(
+                    "arch_sizes",
+                    "none for the STDGCN (its sizes are `config`)".into(),
+                    format!("{s:?}"),
+                )
+            }
+            (arch, None) => {
+                return mismatch(
+                    "arch_sizes",
+                    format!("the layer sizes of the `{arch}` network"),
+                    "none".into(),
+                )
+            }
+            (arch, Some(s)) => {
+                if let Err(e) = s.validate(arch, &self.config) {
+                    return mismatch("arch_sizes", format!("sizes of a `{arch}` network"), e);
+                }
+            }
         }
         if self.config.n_vars != N_VARS {
             return mismatch(
@@ -288,15 +336,28 @@ fn edge_diff(expected: &str, found: &str) -> String {
     )
 }
 
-/// Names and shapes of every tensor a model of `config` has.
+/// Names and shapes of every tensor an STDGCN of `config` has.
 pub fn expected_tensors(config: &ModelConfig) -> Result<BTreeMap<String, Vec<usize>>, ModelError> {
+    expected_tensors_of(config, None)
+}
+
+/// Names and shapes of every tensor of the comparison network `spec`, or of
+/// the STDGCN of `config` when `spec` is `None`.
+pub fn expected_tensors_of(
+    config: &ModelConfig,
+    spec: Option<&ArchSpec>,
+) -> Result<BTreeMap<String, Vec<usize>>, ModelError> {
     let dev = Device::Cpu;
     let vm = VarMap::new();
-    Stdgcn::new(
-        config,
-        &a_hat(config.use_graph, &dev)?,
-        VarBuilder::from_varmap(&vm, DType::F32, &dev),
-    )?;
+    let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
+    match spec {
+        None => {
+            Stdgcn::new(config, &a_hat(config.use_graph, &dev)?, vb)?;
+        }
+        Some(spec) => {
+            ArchNet::new(spec, config, vb)?;
+        }
+    }
     let data = vm
         .data()
         .lock()
@@ -307,12 +368,9 @@ pub fn expected_tensors(config: &ModelConfig) -> Result<BTreeMap<String, Vec<usi
         .collect())
 }
 
-/// Checks a set of named shapes against what `config` needs.
-fn check_shapes(
-    config: &ModelConfig,
-    found: &BTreeMap<String, Vec<usize>>,
-) -> Result<(), ModelError> {
-    let expected = expected_tensors(config)?;
+/// Checks a set of named shapes against what the network of `meta` needs.
+fn check_shapes(meta: &ModelMeta, found: &BTreeMap<String, Vec<usize>>) -> Result<(), ModelError> {
+    let expected = expected_tensors_of(&meta.config, meta.arch_spec().as_ref())?;
     for (name, shape) in &expected {
         match found.get(name) {
             None => {
@@ -368,7 +426,7 @@ pub fn save(varmap: &VarMap, meta: &ModelMeta, path: impl AsRef<Path>) -> Result
         .iter()
         .map(|(k, (s, _))| (k.clone(), s.clone()))
         .collect();
-    check_shapes(&meta.config, &shapes)?;
+    check_shapes(meta, &shapes)?;
     let views = tensors
         .iter()
         .map(|(name, (shape, bytes))| {
@@ -438,7 +496,7 @@ pub fn load_bytes(
         }
         shapes.insert(name, view.shape().to_vec());
     }
-    check_shapes(&meta.config, &shapes)?;
+    check_shapes(&meta, &shapes)?;
 
     let mut tensors = HashMap::new();
     for (name, view) in st.tensors() {
@@ -473,6 +531,18 @@ fn parse_meta(json: &str, origin: &str) -> Result<ModelMeta, ModelError> {
             })
         }
         None => return Err(bad("no format_version".into())),
+    }
+    // The architecture next, so that a network this build does not know is
+    // named as such rather than as a JSON error.
+    if let Some(found) = value.get("arch") {
+        let name = found.as_str();
+        if !Arch::ALL.iter().any(|a| Some(a.name()) == name) {
+            return Err(ModelError::UnknownArch {
+                origin: origin.into(),
+                found: name.map_or_else(|| found.to_string(), str::to_string),
+                known: Arch::names(),
+            });
+        }
     }
     serde_json::from_value(value).map_err(|e| bad(e.to_string()))
 }

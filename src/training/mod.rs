@@ -3,7 +3,8 @@
 //!
 //! - [`flights`]: simulated and imported flights, in parallel.
 //! - [`dataset`]: windows, labels, splits, protocols.
-//! - [`train`]: the training loop.
+//! - [`train`]: the training loop; [`network`]: the STDGCN or a comparison
+//!   network, which it trains.
 //! - [`metrics`], [`breakdown`]: accuracy, confusion, per-condition scores.
 //! - [`epoch_data`]: new flights and fault placements for every epoch.
 //! - [`calibration`]: temperature fit and reliability of probabilities.
@@ -18,5 +19,6 @@ pub mod dataset;
 pub mod epoch_data;
 pub mod flights;
 pub mod metrics;
+pub mod network;
 pub mod progress;
 pub mod train;

@@ -16,13 +16,15 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::classes::FaultClass;
-use crate::model::{self, Heads, ModelConfig, ModelMeta, Provenance, Stdgcn};
+use crate::model::arch::{ArchSpec, Classifier, WindowClassifier};
+use crate::model::{self, ModelConfig, ModelMeta, Provenance, Stdgcn};
 use crate::series::FlightSeries;
 use crate::training::blind_spots;
 use crate::training::calibration;
 use crate::training::dataset::{Dataset, Example};
 use crate::training::epoch_data::{Epoch, EpochData};
 use crate::training::metrics::Confusion;
+use crate::training::network::{Network, Outputs};
 use crate::variables::{Sample, Var, N_VARS};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -72,6 +74,10 @@ pub struct TrainConfig {
     /// during training trail weights that kept moving; 0: keep them.
     #[serde(default)]
     pub bn_refresh_batches: usize,
+    /// Train this comparison network instead of the STDGCN of the model
+    /// configuration (which then gives only window, variables and classes).
+    #[serde(default)]
+    pub arch: Option<ArchSpec>,
 }
 
 impl Default for TrainConfig {
@@ -93,6 +99,7 @@ impl Default for TrainConfig {
             calibrate: false,
             input_squash: None,
             bn_refresh_batches: 0,
+            arch: None,
         }
     }
 }
@@ -116,7 +123,7 @@ pub struct EpochStats {
 /// What a training run leaves behind.
 pub struct Trained {
     pub varmap: VarMap,
-    pub model: Stdgcn,
+    pub net: Network,
     /// Normalisation, configuration and provenance, ready to save.
     pub meta: ModelMeta,
     pub history: Vec<EpochStats>,
@@ -144,11 +151,30 @@ pub enum TrainWindows<'a> {
 }
 
 impl Trained {
+    /// The trained STDGCN as a diagnoser (a comparison network has none:
+    /// see [`Self::classifier`]).
     pub fn diagnoser(&self) -> Result<model::Diagnoser> {
-        Ok(model::Diagnoser::from_parts(
-            self.model.clone(),
-            self.meta.clone(),
-        )?)
+        match &self.net {
+            Network::Stdgcn(net) => Ok(model::Diagnoser::from_parts(
+                net.clone(),
+                self.meta.clone(),
+            )?),
+            Network::Compare(_) => anyhow::bail!(
+                "a `{}` network has no diagnoser (the STDGCN only); use classifier()",
+                self.meta.arch
+            ),
+        }
+    }
+
+    /// The trained network, of any architecture, for evaluation.
+    pub fn classifier(&self) -> Result<Classifier> {
+        Ok(match &self.net {
+            Network::Stdgcn(_) => Classifier::Stdgcn(self.diagnoser()?),
+            Network::Compare(net) => Classifier::Compare {
+                net: net.clone(),
+                meta: self.meta.clone(),
+            },
+        })
     }
 
     pub fn save(&self, path: &Path) -> Result<()> {
@@ -267,6 +293,22 @@ pub fn train_windows(
     provenance: Provenance,
 ) -> Result<Trained> {
     let device = Device::Cpu;
+    if let Some(spec) = &cfg.arch {
+        // What only the STDGCN has: refused rather than silently skipped.
+        let stdgcn_only = [
+            ("an initial model (--init)", cfg.init.is_some()),
+            ("difference-order scaling", cfg.scale_orders),
+            ("temperature calibration", cfg.calibrate),
+            ("the per-node class loss", cfg.node_loss_weight != 0.0),
+            ("batch-norm refresh", cfg.bn_refresh_batches > 0),
+        ];
+        if let Some((what, _)) = stdgcn_only.iter().find(|(_, on)| *on) {
+            anyhow::bail!(
+                "{what} applies to the STDGCN only, not to a `{}` network",
+                spec.arch
+            );
+        }
+    }
     let start = match &cfg.init {
         Some(path) => Some(
             model::weights::load(path)
@@ -298,19 +340,20 @@ pub fn train_windows(
         None => fit_normalization(fit_ds, fit_ex),
     };
     let mut meta = ModelMeta::new(model_cfg.clone(), mean, std, rate_hz, provenance);
+    meta.set_arch(cfg.arch.as_ref());
     meta.input_squash = match &start {
         Some((from, _)) => from.input_squash,
         None => cfg.input_squash,
     };
     let varmap = VarMap::new();
     let vb = model::seeded_var_builder(&varmap, cfg.seed, DType::F32, &device);
-    let adj = model::a_hat(model_cfg.use_graph, &device)?;
-    let mut net = Stdgcn::new(model_cfg, &adj, vb)?;
-    let scale = if cfg.scale_orders {
-        let x = healthy_inputs(fit_ds, fit_ex, &meta)?;
-        model::input_scale::measure(&net, &x)?
-    } else {
-        None
+    let mut net = Network::new(model_cfg, cfg.arch.as_ref(), vb)?;
+    let scale = match (cfg.scale_orders, net.stdgcn()) {
+        (true, Some(stdgcn)) => {
+            let x = healthy_inputs(fit_ds, fit_ex, &meta)?;
+            model::input_scale::measure(stdgcn, &x)?
+        }
+        _ => None,
     };
     if let Some((from, tensors)) = &start {
         let mut tensors = tensors.clone();
@@ -330,9 +373,9 @@ pub fn train_windows(
         }
         model::input_scale::assign(&varmap, &tensors)?;
     }
-    if let Some(s) = &scale {
+    if let (Some(s), Some(stdgcn)) = (&scale, net.stdgcn_mut()) {
         tracing::info!("difference orders scaled by {s:.3?}");
-        net.set_input_scale(Some(s))?;
+        stdgcn.set_input_scale(Some(s))?;
     }
     let mut opt = AdamW::new(
         varmap.all_vars(),
@@ -391,7 +434,7 @@ pub fn train_windows(
                 opt.set_learning_rate(lr);
             }
             let b = tensors(ds, batch, &meta, &device)?;
-            let heads = net.forward_heads(&b.x, true)?;
+            let heads = net.outputs(&b.x, true)?;
             let loss = joint_loss(&heads, &b, cfg)?;
             let mut grads = loss.backward()?;
             if cfg.clip_norm > 0.0 {
@@ -477,11 +520,11 @@ pub fn train_windows(
     }
     // From here on the weights hold the order scales (checkpoints are
     // written folded; the live weights are folded now).
-    if let Some(s) = &scale {
+    if let (Some(s), Some(stdgcn)) = (&scale, net.stdgcn_mut()) {
         let mut t = model::input_scale::snapshot(&varmap)?;
         model::input_scale::fold(&mut t, s, false)?;
         model::input_scale::assign(&varmap, &t)?;
-        net.set_input_scale(None)?;
+        stdgcn.set_input_scale(None)?;
     }
     // Continue with the best epoch's weights.
     if let Some(dir) = checkpoint_dir {
@@ -496,21 +539,22 @@ pub fn train_windows(
         let n = refresh_batch_norm(&net, ds, ex, &meta, cfg, &device)?;
         tracing::info!("batch-norm statistics re-estimated over {n} training windows");
     }
-    let temperatures = if cfg.calibrate && !val.is_empty() {
-        let t = calibrate(&varmap, &net, val_ds, val, &meta, &device)?;
-        tracing::info!(
-            "calibrated on {} validation windows: temperature {:.3} (class), {:.3} (variable)",
-            val.len(),
-            t.0,
-            t.1
-        );
-        Some(t)
-    } else {
-        None
+    let temperatures = match (cfg.calibrate && !val.is_empty(), net.stdgcn()) {
+        (true, Some(stdgcn)) => {
+            let t = calibrate(&varmap, stdgcn, val_ds, val, &meta, &device)?;
+            tracing::info!(
+                "calibrated on {} validation windows: temperature {:.3} (class), {:.3} (variable)",
+                val.len(),
+                t.0,
+                t.1
+            );
+            Some(t)
+        }
+        _ => None,
     };
     Ok(Trained {
         varmap,
-        model: net,
+        net,
         meta,
         history,
         best_epoch: best.1,
@@ -525,7 +569,7 @@ pub fn train_windows(
 /// [`model::stgcm::BN_MOMENTUM`]) settle on the final weights. Returns the
 /// windows used.
 fn refresh_batch_norm(
-    net: &Stdgcn,
+    net: &Network,
     ds: &Dataset,
     ex: &[Example],
     meta: &ModelMeta,
@@ -538,7 +582,7 @@ fn refresh_batch_norm(
         .take(cfg.bn_refresh_batches)
     {
         let b = tensors(ds, chunk, meta, device)?;
-        net.forward_t(&b.x.detach(), true)?;
+        net.outputs(&b.x.detach(), true)?;
         used += chunk.len();
     }
     Ok(used)
@@ -742,11 +786,11 @@ fn tensors(ds: &Dataset, batch: &[Example], meta: &ModelMeta, device: &Device) -
 /// Class cross-entropy + w · (variable cross-entropy over the windows whose
 /// faulty variable is known) + w_node · (weighted per-node class
 /// cross-entropy, for models with that head).
-fn joint_loss(heads: &Heads, b: &Batch, cfg: &TrainConfig) -> Result<Tensor> {
+fn joint_loss(heads: &Outputs, b: &Batch, cfg: &TrainConfig) -> Result<Tensor> {
     let mut total = loss::cross_entropy(&heads.class, &b.y)?;
     let known = b.mask.sum_all()?.to_scalar::<f32>()?;
-    if known > 0.0 && cfg.var_loss_weight != 0.0 {
-        let logp = candle_nn::ops::log_softmax(&heads.node, D::Minus1)?;
+    if let (Some(node), true) = (&heads.node, known > 0.0 && cfg.var_loss_weight != 0.0) {
+        let logp = candle_nn::ops::log_softmax(node, D::Minus1)?;
         let picked = logp.gather(&b.yv.unsqueeze(1)?, 1)?.squeeze(1)?;
         let var_loss = (picked.mul(&b.mask)?.sum_all()?.neg()? / known as f64)?;
         total = (total + (var_loss * cfg.var_loss_weight)?)?;
@@ -772,7 +816,7 @@ fn count_correct(logits: &Tensor, y: &Tensor) -> Result<usize> {
 }
 
 fn evaluate_loss(
-    net: &Stdgcn,
+    net: &Network,
     ds: &Dataset,
     ex: &[Example],
     meta: &ModelMeta,
@@ -782,16 +826,18 @@ fn evaluate_loss(
     let (mut loss_sum, mut correct) = (0.0, 0usize);
     for chunk in ex.chunks(cfg.batch_size.max(64)) {
         let b = tensors(ds, chunk, meta, device)?;
-        let heads = net.forward_heads(&b.x, false)?;
+        let heads = net.outputs(&b.x, false)?;
         loss_sum += joint_loss(&heads, &b, cfg)?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
         correct += count_correct(&heads.class, &b.y)?;
     }
     Ok((loss_sum / ex.len() as f64, correct as f64 / ex.len() as f64))
 }
 
-/// Confusion matrix of a loaded model over examples, in batches.
-pub fn evaluate(
-    diag: &model::Diagnoser,
+/// Confusion matrix of a loaded model over examples, in batches. A model
+/// without a faulty-variable head leaves the variable tallies and the
+/// per-variable breakdown empty.
+pub fn evaluate<C: WindowClassifier + ?Sized>(
+    diag: &C,
     ds: &Dataset,
     ex: &[Example],
     alarm_threshold: f32,
@@ -799,16 +845,20 @@ pub fn evaluate(
     let mut conf = Confusion::default();
     for chunk in ex.chunks(64) {
         let windows: Vec<&[Sample]> = chunk.iter().map(|e| ds.window_of(e)).collect();
-        let out = diag.infer_batch(&windows)?;
+        let out = diag.classify(&windows)?;
         for (e, inf) in chunk.iter().zip(out) {
-            let (pred, confidence) = inf.class();
+            let (pred, confidence) = argmax(&inf.class_probs);
+            let pred = FaultClass::from_index(pred).context("class index out of range")?;
             conf.reliability.add(confidence, pred == e.class);
             let fault_prob = 1.0 - inf.class_probs[FaultClass::Healthy.index()];
-            let var = e.var.map(|v| (v, inf.variable().0));
+            let named = inf.var_probs.map(|p| Var::ALL[argmax(&p).0]);
+            let var = e.var.zip(named);
             conf.add(e.class, pred, fault_prob, alarm_threshold, var);
-            if let (Some((v, named)), Some(ticks)) = (var, ds.fault_ticks(e)) {
-                conf.faulty
-                    .add(v, e.class, ticks, pred == e.class, named == v);
+            if let (Some(v), Some(ticks)) = (e.var, ds.fault_ticks(e)) {
+                if let Some(named) = named {
+                    conf.faulty
+                        .add(v, e.class, ticks, pred == e.class, named == v);
+                }
                 let yaw_level = diag.meta().config.yaw_level;
                 if blind_spots::blind_spot(v, e.class, ticks, ds.window, yaw_level).is_some() {
                     conf.blind_windows += 1;
@@ -818,4 +868,18 @@ pub fn evaluate(
         }
     }
     Ok(conf)
+}
+
+/// Index and value of the largest element (the first of ties).
+fn argmax(xs: &[f32]) -> (usize, f32) {
+    xs.iter()
+        .copied()
+        .enumerate()
+        .fold((0, f32::NEG_INFINITY), |best, (i, x)| {
+            if x > best.1 {
+                (i, x)
+            } else {
+                best
+            }
+        })
 }

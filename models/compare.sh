@@ -1,0 +1,159 @@
+#!/usr/bin/env bash
+# The paper's comparison (its section 5: Figure 14, Tables 5–7) on our
+# simulated data: STDGCN beside DNN, RNN, GRU, LSTM, CNN and LeNet, every
+# model trained the same way (`train --arch`, cross-entropy, Adam, lr 1e-3,
+# batch 32) and every set of models evaluated on the same windows by one
+# `uavdiag eval A B C …`. Each cell is trained with SEEDS (at least 3) and
+# reported as mean ± standard deviation over them.
+#
+# Two tables (Markdown, on stdout; everything else in OUT_DIR):
+# 1. paper protocol, one dataset per profile (manual, mission, mixed: the
+#    ablations' datasets), held-out flights of the profile; the paper's own
+#    F1 and recall (its Tables 5–7, datasets 1–3) beside ours;
+# 2. onboard protocol (one variable faulted, valid padding for the STDGCN),
+#    held-out seeds, the feature baseline (boosted trees) as one more row.
+#
+#   models/compare.sh [OUT_DIR]      (default out/compare)
+#
+# Scale is set by the variables below. The defaults are the documented
+# scale (models/README.md says what it costs); TOY=1 is a smoke test of a
+# few minutes (2 flights, 1 epoch, 2 seeds: too small to read anything
+# from, and fewer seeds than the comparison needs).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-out/compare}
+if [ "${TOY:-0}" = 1 ]; then
+  : "${FLIGHTS:=2}" "${TEST_FLIGHTS:=1}" "${DURATION:=30}" "${EPOCHS:=1}" "${SEEDS:=0 1}"
+  : "${ONBOARD_FLIGHTS:=2}" "${ONBOARD_TEST_FLIGHTS:=1}" "${BASELINE_FLIGHTS:=2}"
+fi
+FLIGHTS=${FLIGHTS:-6}             # paper protocol: training flights per dataset
+TEST_FLIGHTS=${TEST_FLIGHTS:-3}   # paper protocol: held-out flights per dataset
+DURATION=${DURATION:-120}
+EPOCHS=${EPOCHS:-6}
+SEEDS=${SEEDS:-0 1 2}
+ARCHS=${ARCHS:-stdgcn dnn rnn gru lstm cnn lenet}
+ONBOARD_FLIGHTS=${ONBOARD_FLIGHTS:-12}           # onboard: training flights (3 profiles)
+ONBOARD_TEST_FLIGHTS=${ONBOARD_TEST_FLIGHTS:-6}  # onboard: held-out seeds
+BASELINE_FLIGHTS=${BASELINE_FLIGHTS:-$ONBOARD_FLIGHTS}
+# Onboard windows cut as for the shipped model's first runs.
+ONBOARD_CUT=(--stride 100 --healthy-stride 100 --faults-per-flight 8)
+read -r -a datasets <<< "${DATASETS:-manual:1000 mission:2000 mixed:3000}"
+read -r -a archs <<< "$ARCHS"
+read -r -a seeds <<< "$SEEDS"
+export RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-1}
+BIN=${BIN:-target/release/uavdiag}
+[ -x "$BIN" ] || cargo build --release
+mkdir -p "$OUT"
+
+train() { # out, train args...
+  local out=$1; shift
+  if [ ! -f "$out" ]; then
+    "$BIN" train "$@" --epochs "$EPOCHS" --patience 0 --quiet --out "$out" > "${out%.safetensors}.train.txt"
+  fi
+}
+
+padding() { # arch, protocol -> the STDGCN's padding flag (the others have none)
+  [ "$1" = stdgcn ] || return 0
+  if [ "$2" = paper ]; then echo "--padding same"; else echo "--padding valid"; fi
+}
+
+# 1. Paper protocol: per dataset and seed, the seven models on the same windows.
+for d in "${datasets[@]}"; do
+  profile=${d%%:*}; seed=${d##*:}
+  for s in "${seeds[@]}"; do
+    files=()
+    for a in "${archs[@]}"; do
+      f="$OUT/paper-$profile-$a-s$s.safetensors"
+      # shellcheck disable=SC2046
+      train "$f" --arch "$a" $(padding "$a" paper) --protocol paper --profiles "$profile" \
+        --flights "$FLIGHTS" --seed "$seed" --duration "$DURATION" --train-seed "$s"
+      files+=("$f")
+    done
+    "$BIN" eval "${files[@]}" --protocol paper --profiles "$profile" --flights "$TEST_FLIGHTS" \
+      --seed $((seed + 500)) --duration "$DURATION" --json "$OUT/paper-$profile-s$s.eval.json" \
+      > "$OUT/paper-$profile-s$s.eval.txt"
+    echo "paper protocol, $profile, seed $s: evaluated" >&2
+  done
+done
+
+# 2. Onboard protocol: the three profiles, held-out seeds, the baseline beside.
+for s in "${seeds[@]}"; do
+  files=()
+  # The baseline trains on the networks' training flights (seeds 0..N) and is
+  # deterministic: fitted once, beside the first seed's networks.
+  baseline=()
+  [ "$s" = "${seeds[0]}" ] && baseline=(--baseline --baseline-flights "$BASELINE_FLIGHTS" \
+    --baseline-seed 0 --baseline-duration "$DURATION")
+  for a in "${archs[@]}"; do
+    f="$OUT/onboard-$a-s$s.safetensors"
+    # shellcheck disable=SC2046
+    train "$f" --arch "$a" $(padding "$a" onboard) --profiles manual,mission,mixed \
+      --flights "$ONBOARD_FLIGHTS" --seed 0 --duration "$DURATION" "${ONBOARD_CUT[@]}" --train-seed "$s"
+    files+=("$f")
+  done
+  "$BIN" eval "${files[@]}" --profiles manual,mission,mixed --flights "$ONBOARD_TEST_FLIGHTS" \
+    --seed 10000 --duration "$DURATION" --fault-seed 10000 \
+    "${baseline[@]}" \
+    --json "$OUT/onboard-s$s.eval.json" > "$OUT/onboard-s$s.eval.txt"
+  echo "onboard protocol, seed $s: evaluated" >&2
+done
+
+python3 - "$OUT" "$ARCHS" "$SEEDS" "${DATASETS:-manual:1000 mission:2000 mixed:3000}" <<'PY'
+import json, statistics, sys
+out, archs, seeds, datasets = sys.argv[1], sys.argv[2].split(), sys.argv[3].split(), sys.argv[4].split()
+profiles = [d.split(":")[0] for d in datasets]
+# The paper's Tables 5-7 (F1, recall) for its datasets 1-3, in our order
+# manual, mission, mixed (the ablations' mapping).
+paper = {
+    "stdgcn": [(0.9921, 0.9946), (0.9933, 0.9929), (0.9961, 0.9952)],
+    "dnn": [(0.9534, 0.9513), (0.9536, 0.9509), (0.9940, 0.9531)],
+    "rnn": [(0.9249, 0.9179), (0.9246, 0.9170), (0.9251, 0.9187)],
+    "gru": [(0.9889, 0.9818), (0.9913, 0.9901), (0.9891, 0.9918)],
+    "lstm": [(0.9867, 0.9839), (0.9871, 0.9842), (0.9869, 0.9831)],
+    "cnn": [(0.9871, 0.9825), (0.9656, 0.9705), (0.9789, 0.9766)],
+    "lenet": [(0.9788, 0.9831), (0.9781, 0.9652), (0.9815, 0.9855)],
+}
+
+def ms(xs, pct=True):
+    k = 100 if pct else 1
+    if len(xs) == 1:
+        return f"{k * xs[0]:.1f}" if pct else f"{xs[0]:.3f}"
+    m, s = statistics.mean(xs), statistics.stdev(xs)
+    return f"{k * m:.1f} ± {k * s:.1f}" if pct else f"{m:.3f} ± {s:.3f}"
+
+def models(path):
+    r = json.load(open(path))
+    return {m["arch"]: m for m in r["models"]}, r.get("baseline")
+
+print(f"### Paper protocol ({len(seeds)} training seeds per cell: mean ± s.d.)\n")
+print("| model | " + " | ".join(f"{p}: accuracy / macro F1 / macro recall (paper F1 / recall)" for p in profiles) + " | params | M MACs |")
+print("|---|" + "---|" * len(profiles) + "---|---|")
+for a in archs:
+    cells, cost = [], None
+    for i, p in enumerate(profiles):
+        runs = [models(f"{out}/paper-{p}-s{s}.eval.json")[0][a] for s in seeds]
+        cost = runs[0]
+        acc = [r["metrics"]["accuracy"] for r in runs]
+        f1 = [r["metrics"]["macro_f1"] for r in runs]
+        rec = [r["metrics"]["macro_recall"] for r in runs]
+        pf = paper[a][i] if i < 3 else None
+        ref = f" ({pf[0]:.3f} / {pf[1]:.3f})" if pf else ""
+        cells.append(f"{ms(acc)} % / {ms(f1, False)} / {ms(rec, False)}{ref}")
+    print(f"| {a} | " + " | ".join(cells) + f" | {cost['parameters']:,} | {cost['multiply_adds'] / 1e6:.1f} |")
+
+print(f"\n### Onboard protocol ({len(seeds)} training seeds per cell: mean ± s.d.)\n")
+print("| model | accuracy | macro F1 | faulty variable | healthy alarms | CPU ms/window | train s |")
+print("|---|---|---|---|---|---|---|")
+runs = [models(f"{out}/onboard-s{s}.eval.json") for s in seeds]
+for a in archs:
+    rs = [r[0][a] for r in runs]
+    var = "-" if not rs[0]["variable_head"] else ms([r["metrics"]["faulty_variable_accuracy"] for r in rs]) + " %"
+    alarms = ms([float(r["metrics"]["healthy_alarms"]) for r in rs], False)
+    cpu = ms([r["cpu_ms_per_window"] for r in rs], False)
+    tr = [r["train_seconds"] for r in rs if r["train_seconds"] is not None]
+    print(f"| {a} | {ms([r['metrics']['accuracy'] for r in rs])} % | {ms([r['metrics']['macro_f1'] for r in rs], False)} | {var} | {alarms} | {cpu} | {ms(tr, False) if tr else '-'} |")
+bs = [r[1] for r in runs if r[1]]
+if bs:
+    var = ms([b["metrics"]["faulty_variable_accuracy"] for b in bs]) + " %"
+    print(f"| feature baseline (GBT, deterministic: fitted once) | {ms([b['metrics']['accuracy'] for b in bs])} % | {ms([b['metrics']['macro_f1'] for b in bs], False)} | {var} | {ms([float(b['metrics']['healthy_alarms']) for b in bs], False)} | {ms([b['cpu_ms_per_window'] for b in bs], False)} | {ms([b['fit_seconds'] for b in bs], False)} (fit) |")
+PY
