@@ -48,7 +48,7 @@ mkdir -p "$OUT"
 train() { # out, train args...
   local out=$1; shift
   if [ ! -f "$out" ]; then
-    "$BIN" train "$@" --epochs "$EPOCHS" --patience 0 --quiet --out "$out" > "${out%.safetensors}.train.txt"
+    "$BIN" train "$@" --epochs "$EPOCHS" --patience 0 --quiet --out "$out" > "${out%.safetensors}.train.txt" 2>&1
   fi
 }
 

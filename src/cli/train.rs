@@ -588,7 +588,7 @@ pub fn comparison_table(
         });
         let train_s = cost
             .and_then(|c| c.train_seconds)
-            .map_or("-".to_string(), |t| format!("{t:.0}"));
+            .map_or("-".to_string(), |t| format!("{t:.1}"));
         let var = if c.var_total > 0 {
             format!("{:.4}", c.var_accuracy())
         } else {
