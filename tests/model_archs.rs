@@ -274,24 +274,33 @@ fn an_unknown_or_inconsistent_arch_is_refused_naming_it() {
     assert!(e.contains("arch_sizes"), "{e}");
 }
 
-/// The shipped file has no `arch` key (written before there was one) and
-/// loads as the STDGCN, in the diagnoser and in the classifier.
+/// A file written before `arch` existed (no `arch` key: the shipped file,
+/// stripped of one should it have it) loads as the STDGCN, in the
+/// diagnoser and in the classifier.
 #[test]
-fn the_shipped_model_still_loads_as_the_stdgcn() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/stdgcn.safetensors");
-    let bytes = std::fs::read(&path).unwrap();
-    let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
-    let json: serde_json::Value =
-        serde_json::from_str(&header.metadata().as_ref().unwrap()["uavdiag"]).unwrap();
-    assert!(
-        json.get("arch").is_none(),
-        "the shipped file now records an arch"
-    );
-    let c = Classifier::load(&path).expect("the shipped model");
-    assert_eq!(c.arch(), Arch::Stdgcn);
-    assert!(c.has_variable_head());
-    assert!(Diagnoser::load(&path).is_ok());
-    assert_eq!(c.cost().0, 225_815 + 6_240 + 16 * 6 + 6, "{:?}", c.cost());
+fn a_file_without_arch_loads_as_the_stdgcn() {
+    let dir = TempDir::new("arch-legacy");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/stdgcn.safetensors");
+    let legacy = dir.file("legacy.safetensors");
+    rewrite_meta(&shipped, &legacy, |j| {
+        let m = j.as_object_mut().unwrap();
+        m.remove("arch");
+        m.remove("arch_sizes");
+    });
+    for path in [shipped.as_path(), legacy.as_path()] {
+        let c = Classifier::load(path).expect("an STDGCN file");
+        assert_eq!(c.arch(), Arch::Stdgcn);
+        assert!(c.has_variable_head());
+        assert!(Diagnoser::load(path).is_ok());
+        let cfg = &c.meta().config;
+        assert_eq!(
+            c.cost(),
+            (
+                uavdiag::model::info::parameter_count(cfg) as u64,
+                uavdiag::model::info::total_multiply_adds(cfg)
+            )
+        );
+    }
 }
 
 /// Options that only the STDGCN has are refused for the others, not
