@@ -103,7 +103,10 @@ import json, statistics, sys
 out, archs, seeds, datasets = sys.argv[1], sys.argv[2].split(), sys.argv[3].split(), sys.argv[4].split()
 profiles = [d.split(":")[0] for d in datasets]
 # The paper's Tables 5-7 (F1, recall) for its datasets 1-3, in our order
-# manual, mission, mixed (the ablations' mapping).
+# manual, mission, mixed (the ablations' mapping). Figure 14's accuracies
+# exist only as a chart; its text quotes STDGCN 92.97 % on dataset 3 and
+# the best of GRU 83.52 %, LSTM 80.22 %, CNN 70.77 %, LeNet 72.75 %, which
+# do not square with the tables' F1 of 0.97-0.99 for the same models.
 paper = {
     "stdgcn": [(0.9921, 0.9946), (0.9933, 0.9929), (0.9961, 0.9952)],
     "dnn": [(0.9534, 0.9513), (0.9536, 0.9509), (0.9940, 0.9531)],
