@@ -12,7 +12,8 @@ use std::sync::OnceLock;
 
 use common::tempdir::TempDir;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
-use uavdiag::model::arch::{Arch, ArchSizes, ArchSpec, Classifier, WindowClassifier};
+use uavdiag::model::arch::{Arch, ArchSizes, ArchSpec};
+use uavdiag::model::classifier::{Classifier, WindowClassifier};
 use uavdiag::model::{weights, Diagnoser, Engine, ModelConfig, ModelError, Provenance};
 use uavdiag::sim::Profile;
 use uavdiag::training::dataset::{Dataset, DatasetConfig, Example};

@@ -9,7 +9,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 pub use crate::cli::flight_source::{DatasetArgs, FlightSource};
-use crate::model::arch::{Arch, ArchSpec, Classifier, WindowClassifier};
+use crate::model::arch::{Arch, ArchSpec};
+use crate::model::classifier::{Classifier, WindowClassifier};
 use crate::model::{self, ModelConfig, Provenance, TemporalPadding};
 use crate::series::FlightSeries;
 use crate::training::baseline::cpu_time;

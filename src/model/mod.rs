@@ -21,6 +21,10 @@
 
 pub mod alloc_tuning;
 pub mod arch;
+/// Parameters and multiply-adds of the comparison networks.
+pub mod arch_cost;
+/// A weights file of any architecture, run on raw windows.
+pub mod classifier;
 pub mod config;
 pub mod diagnoser;
 pub mod difference;
@@ -50,7 +54,8 @@ pub mod stream_kernel;
 pub mod output;
 pub use output::Inference;
 
-pub use arch::{Arch, ArchSizes, ArchSpec, Classifier};
+pub use arch::{Arch, ArchSizes, ArchSpec};
+pub use classifier::Classifier;
 pub use config::{ModelConfig, TemporalPadding};
 pub use diagnoser::Diagnoser;
 pub use engine::{Engine, EngineError, EngineInput, InferError, Streaming};
@@ -83,6 +88,33 @@ pub(crate) mod test_support {
             VarBuilder::from_varmap(vm, DType::F32, &dev),
         )
         .unwrap()
+    }
+
+    /// Checks `grad` (the backward pass's gradient of the loss with respect
+    /// to `t`) against central finite differences at the flat indices
+    /// `coords`; `loss_at(moved)` is the loss with `t` replaced by `moved`.
+    pub fn assert_gradient_matches(
+        what: &str,
+        t: &Tensor,
+        grad: &Tensor,
+        coords: &[usize],
+        loss_at: impl Fn(Tensor) -> f32,
+    ) {
+        let h = 1e-2f32;
+        let g = grad.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        for &i in coords {
+            let at = |delta: f32| {
+                let mut v = t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                v[i] += delta;
+                loss_at(Tensor::from_vec(v, t.shape(), t.device()).unwrap())
+            };
+            let numeric = (at(h) - at(-h)) / (2.0 * h);
+            assert!(
+                (numeric - g[i]).abs() < 2e-2 * numeric.abs().max(1.0),
+                "{what}[{i}]: backward {} vs finite differences {numeric}",
+                g[i]
+            );
+        }
     }
 
     /// The largest absolute element-wise difference of two tensors.

@@ -16,7 +16,9 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::classes::FaultClass;
-use crate::model::arch::{ArchSpec, Classifier, WindowClassifier};
+use crate::model::arch::ArchSpec;
+use crate::model::classifier::{Classifier, WindowClassifier};
+use crate::model::output::argmax;
 use crate::model::{self, ModelConfig, ModelMeta, Provenance, Stdgcn};
 use crate::series::FlightSeries;
 use crate::training::blind_spots;
@@ -868,18 +870,4 @@ pub fn evaluate<C: WindowClassifier + ?Sized>(
         }
     }
     Ok(conf)
-}
-
-/// Index and value of the largest element (the first of ties).
-fn argmax(xs: &[f32]) -> (usize, f32) {
-    xs.iter()
-        .copied()
-        .enumerate()
-        .fold((0, f32::NEG_INFINITY), |best, (i, x)| {
-            if x > best.1 {
-                (i, x)
-            } else {
-                best
-            }
-        })
 }

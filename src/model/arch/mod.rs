@@ -13,9 +13,7 @@
 //! `models/README.md`: the convolutional ones near the STDGCN's 226 k
 //! parameters, the recurrent ones at the paper's size (two layers of 320).
 
-pub mod classifier;
 pub mod conv;
-pub mod cost;
 pub mod dnn;
 pub mod recurrent;
 
@@ -25,8 +23,6 @@ use std::str::FromStr;
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
-
-pub use classifier::{Classified, Classifier, WindowClassifier};
 
 use super::config::ModelConfig;
 use conv::ConvNet;

@@ -4,7 +4,7 @@
 //! activation (matrix products, convolutions); element-wise work (biases,
 //! gates' products, activations, pooling) is not counted.
 
-use super::{Arch, ArchSizes, ArchSpec};
+use super::arch::{Arch, ArchSizes, ArchSpec};
 use crate::model::config::ModelConfig;
 use crate::model::info;
 use crate::model::weights::ModelMeta;

@@ -7,7 +7,8 @@ use std::path::Path;
 use candle_core::{DType, Device};
 use candle_nn::VarBuilder;
 
-use super::{cost, Arch, ArchNet};
+use super::arch::{Arch, ArchNet};
+use super::arch_cost as cost;
 use crate::classes::N_CLASSES;
 use crate::model::{weights, Diagnoser, ModelError, ModelMeta};
 use crate::variables::{Sample, N_VARS};
