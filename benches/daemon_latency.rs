@@ -40,6 +40,7 @@ use uavdiag::telemetry::arming::heartbeat_armed;
 use uavdiag::telemetry::window::WINDOW_LEN;
 
 mod common;
+use common::host::loadavg;
 use common::{cpu_s, model_line, write_model, Daemon};
 
 /// Fewest ticks a row may rest on, and the smallest share of the ticks
@@ -223,12 +224,6 @@ fn session(uavdiag: &Path, dir: &Path, setup: Setup, seconds: f64) -> Result<Row
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     let k = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
     sorted[k - 1]
-}
-
-fn loadavg() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "?".into())
 }
 
 fn main() {

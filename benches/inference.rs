@@ -13,6 +13,8 @@
 
 #[path = "../tests/common/counting_alloc.rs"]
 mod counting_alloc;
+#[path = "common/host.rs"]
+mod host;
 #[path = "../tests/common/model.rs"]
 mod stream_common;
 
@@ -21,6 +23,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{bail, ensure, Context, Result};
+use host::{loadavg, machine};
 use serde::Deserialize;
 use serde_json::json;
 use uavdiag::model::{save, Diagnoser, ModelConfig, StreamingStdgcn, TemporalPadding};
@@ -257,26 +260,6 @@ fn run_pytorch(
         return Ok(Torch::Skipped(reason.to_string()));
     }
     Ok(Torch::Ran(serde_json::from_value(value)?))
-}
-
-fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|m| m.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    format!("{cpu}, {cores} cores")
-}
-
-fn loadavg() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "?".into())
 }
 
 fn row(name: &str, s: Stats, check: &str) {

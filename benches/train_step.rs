@@ -15,6 +15,8 @@
 //! per round, default 4), UAVDIAG_BENCH_NO_TORCH=1 (candle only).
 //! RAYON_NUM_THREADS and CANDLE_NUM_THREADS default to 1 here, as training runs.
 
+#[path = "common/host.rs"]
+mod host;
 #[path = "../tests/common/model.rs"]
 mod stream_common;
 
@@ -26,6 +28,7 @@ use std::time::Instant;
 use anyhow::{bail, ensure, Context, Result};
 use candle_core::{DType, Device, Tensor, D};
 use candle_nn::{loss, AdamW, Optimizer, ParamsAdamW, VarMap};
+use host::{loadavg, machine};
 use rand::{Rng, SeedableRng};
 use serde::Deserialize;
 use serde_json::json;
@@ -333,26 +336,6 @@ fn read_line(r: &mut impl BufRead, script: &Path) -> Result<String> {
         bail!("{} ended without an answer", script.display());
     }
     Ok(line)
-}
-
-fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|m| m.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    format!("{cpu}, {cores} cores")
-}
-
-fn loadavg() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "?".into())
 }
 
 fn row(name: &str, s: &Stats) {

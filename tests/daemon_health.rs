@@ -66,6 +66,17 @@ fn ack_of(m: &[MavMessage]) -> Vec<(MavCmd, MavResult)> {
         .collect()
 }
 
+/// Sends `cmd` to our component and expects one COMMAND_ACK of `result`
+/// for it, and nothing else, within half a second.
+async fn answered_by_one_ack(gcs: &Gcs, cmd: MavCmd, param1: f32, result: MavResult) {
+    gcs.send(&GCS, &command(cmd, param1, (1, 191)))
+        .await
+        .unwrap();
+    let r = replies(gcs, Duration::from_millis(500)).await;
+    assert_eq!(ack_of(&r), vec![(cmd, result)]);
+    assert_eq!(r.len(), 1, "{r:?}");
+}
+
 #[tokio::test]
 async fn request_message_round_trip_over_udp() {
     let port = free_udp_port();
@@ -153,35 +164,20 @@ async fn request_message_round_trip_over_udp() {
     assert!(r.iter().any(|m| matches!(m, MavMessage::HEARTBEAT(_))));
 
     // Another message id: DENIED. Another command: UNSUPPORTED. Only the ACK.
-    gcs.send(
-        &GCS,
-        &command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 33.0, (1, 191)),
+    answered_by_one_ack(
+        &gcs,
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        33.0,
+        MavResult::MAV_RESULT_DENIED,
     )
-    .await
-    .unwrap();
-    let r = replies(&gcs, Duration::from_millis(500)).await;
-    assert_eq!(
-        ack_of(&r),
-        vec![(
-            MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            MavResult::MAV_RESULT_DENIED
-        )]
-    );
-    assert_eq!(r.len(), 1, "{r:?}");
-    gcs.send(
-        &GCS,
-        &command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, (1, 191)),
+    .await;
+    answered_by_one_ack(
+        &gcs,
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        1.0,
+        MavResult::MAV_RESULT_UNSUPPORTED,
     )
-    .await
-    .unwrap();
-    let r = replies(&gcs, Duration::from_millis(500)).await;
-    assert_eq!(
-        ack_of(&r),
-        vec![(
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            MavResult::MAV_RESULT_UNSUPPORTED
-        )]
-    );
+    .await;
 
     // For the autopilot's component: not ours to answer.
     gcs.send(

@@ -16,8 +16,8 @@ fn our_heartbeat() -> MavMessage {
     report::heartbeat(&State::Healthy)
 }
 
-#[tokio::test]
-async fn udpout_receives_counts_and_ignores_what_is_not_the_autopilot() {
+/// A UDP peer on loopback and our link (system 1) sending to it, connected.
+async fn udpout_to_a_peer() -> (UdpPeer, Link) {
     let peer = UdpPeer::bind().await;
     let cfg = link_config(
         format!("udpout:127.0.0.1:{}", peer.port()),
@@ -25,6 +25,12 @@ async fn udpout_receives_counts_and_ignores_what_is_not_the_autopilot() {
     );
     let mut link = Link::open(&cfg).unwrap();
     connected(&mut link).await;
+    (peer, link)
+}
+
+#[tokio::test]
+async fn udpout_receives_counts_and_ignores_what_is_not_the_autopilot() {
+    let (peer, mut link) = udpout_to_a_peer().await;
 
     // We speak first on udpout: the peer learns our address from it.
     assert!(link.send(our_heartbeat()));
@@ -183,13 +189,7 @@ async fn auto_system_id_waits_for_the_autopilot_heartbeat() {
 
 #[tokio::test]
 async fn close_flushes_what_is_queued() {
-    let peer = UdpPeer::bind().await;
-    let cfg = link_config(
-        format!("udpout:127.0.0.1:{}", peer.port()),
-        SystemId::Fixed(1),
-    );
-    let mut link = Link::open(&cfg).unwrap();
-    connected(&mut link).await;
+    let (peer, link) = udpout_to_a_peer().await;
     let bye = report::statustext(
         "uavdiag",
         mavlink::dialects::ardupilotmega::MavSeverity::MAV_SEVERITY_NOTICE,

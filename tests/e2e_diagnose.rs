@@ -428,7 +428,6 @@ fn run_and_diagnose_map_one_config_to_the_same_diagnoses_tick_by_tick() {
     use uavdiag::daemon::telemetry_pipeline;
     use uavdiag::diagnosis::Diagnostician;
     use uavdiag::logs::tlog::TlogWriter;
-    use uavdiag::model::EngineInput;
     use uavdiag::telemetry::arming::heartbeat_armed;
 
     let dir = TempDir::new("one-config");
@@ -483,12 +482,7 @@ fn run_and_diagnose_map_one_config_to_the_same_diagnoses_tick_by_tick() {
             let step = d.tick(&tick);
             live.extend(step.change.map(|c| (ticks, c.to)));
             if let Some(req) = step.infer {
-                d.window().copy_into(&mut window);
-                let input = EngineInput {
-                    window: &window,
-                    run: req.run,
-                    index: req.index,
-                };
+                let input = d.engine_input(&req, &mut window);
                 let inf = engine.infer(&input).unwrap();
                 live.extend(d.inference(&req, &inf).map(|c| (ticks, c.to)));
             }

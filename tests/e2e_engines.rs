@@ -20,8 +20,8 @@ use uavdiag::classes::FaultClass;
 use uavdiag::daemon::config::{DecisionConfig, EngineChoice};
 use uavdiag::diagnosis::decide::StateChange;
 use uavdiag::diagnosis::Diagnostician;
+use uavdiag::model::Engine;
 use uavdiag::model::{save, ModelConfig, TemporalPadding};
-use uavdiag::model::{Engine, EngineInput};
 use uavdiag::sim::{fly, Profile, SimConfig};
 use uavdiag::telemetry::arming::heartbeat_armed;
 use uavdiag::telemetry::extract::ExtractConfig;
@@ -116,12 +116,7 @@ fn run(msgs: &[(MavHeader, MavMessage)], engine: &mut Engine, stale: std::ops::R
             let step = d.tick(&tick);
             out.changes.extend(step.change);
             if let Some(req) = step.infer {
-                d.window().copy_into(&mut window);
-                let input = EngineInput {
-                    window: &window,
-                    run: req.run,
-                    index: req.index,
-                };
+                let input = d.engine_input(&req, &mut window);
                 let inf = engine.infer(&input).unwrap();
                 let mut p = inf.class_probs.to_vec();
                 p.extend_from_slice(&inf.var_probs);

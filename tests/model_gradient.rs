@@ -3,19 +3,17 @@
 //! non-zero gradient, and batch norm's running statistics (buffers, not
 //! parameters) were updated by the training forward.
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{loss::cross_entropy, VarBuilder, VarMap};
-use uavdiag::model::{a_hat, ModelConfig, Stdgcn, TemporalPadding};
+mod common;
+
+use candle_core::{Device, Tensor};
+use candle_nn::{loss::cross_entropy, VarMap};
+use common::model::new_network;
+use uavdiag::model::{ModelConfig, TemporalPadding};
 
 fn check(cfg: &ModelConfig) {
     let dev = Device::Cpu;
     let vm = VarMap::new();
-    let model = Stdgcn::new(
-        cfg,
-        &a_hat(cfg.use_graph, &dev).unwrap(),
-        VarBuilder::from_varmap(&vm, DType::F32, &dev),
-    )
-    .unwrap();
+    let model = new_network(cfg, &vm);
     let x = Tensor::randn(0f32, 1., (4, cfg.window, cfg.n_vars), &dev).unwrap();
     let classes = Tensor::new(&[0u32, 3, 5, 1], &dev).unwrap();
     let nodes = Tensor::new(&[2u32, 7, 15, 0], &dev).unwrap();
@@ -95,12 +93,7 @@ fn gradients_match_finite_differences() {
     let dev = Device::Cpu;
     let cfg = ModelConfig::default();
     let vm = VarMap::new();
-    let model = Stdgcn::new(
-        &cfg,
-        &a_hat(true, &dev).unwrap(),
-        VarBuilder::from_varmap(&vm, DType::F32, &dev),
-    )
-    .unwrap();
+    let model = new_network(&cfg, &vm);
     let x = Tensor::randn(0f32, 1., (2, cfg.window, cfg.n_vars), &dev).unwrap();
     let classes = Tensor::new(&[4u32, 2], &dev).unwrap();
     let nodes = Tensor::new(&[9u32, 13], &dev).unwrap();

@@ -13,13 +13,10 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use candle_core::{DType, Device};
-use candle_nn::{VarBuilder, VarMap};
-use common::model::randomize;
+use candle_nn::VarMap;
+use common::model::{new_network, randomize};
 use rand::{Rng, SeedableRng};
-use uavdiag::model::{
-    a_hat, save, Diagnoser, ModelConfig, ModelMeta, Provenance, Stdgcn, TemporalPadding,
-};
+use uavdiag::model::{save, Diagnoser, ModelConfig, ModelMeta, Provenance, TemporalPadding};
 use uavdiag::variables::{Sample, Var, N_VARS};
 
 fn python() -> String {
@@ -135,14 +132,8 @@ fn check(tag: &str, cfg: ModelConfig, seed: u64) {
     };
     std::fs::create_dir_all(&case.dir).unwrap();
 
-    let dev = Device::Cpu;
     let vm = VarMap::new();
-    let model = Stdgcn::new(
-        &cfg,
-        &a_hat(cfg.use_graph, &dev).unwrap(),
-        VarBuilder::from_varmap(&vm, DType::F32, &dev),
-    )
-    .unwrap();
+    let model = new_network(&cfg, &vm);
     randomize(&vm, seed);
     let w = windows(3, cfg.window, seed + 1);
     // Normalisation roughly matching the windows, yaw relative.

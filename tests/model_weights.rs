@@ -7,24 +7,20 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use candle_nn::VarMap;
+use common::model::new_network;
 use common::tempdir::TempDir;
 use rand::{Rng, SeedableRng};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use uavdiag::model::{
-    a_hat, save, Diagnoser, ModelConfig, ModelError, ModelMeta, Provenance, Stdgcn, TemporalPadding,
+    save, Diagnoser, ModelConfig, ModelError, ModelMeta, Provenance, Stdgcn, TemporalPadding,
 };
 use uavdiag::variables::{Sample, Var, N_VARS};
 
 fn model(cfg: &ModelConfig) -> (VarMap, Stdgcn) {
     let dev = Device::Cpu;
     let vm = VarMap::new();
-    let m = Stdgcn::new(
-        cfg,
-        &a_hat(cfg.use_graph, &dev).unwrap(),
-        VarBuilder::from_varmap(&vm, DType::F32, &dev),
-    )
-    .unwrap();
+    let m = new_network(cfg, &vm);
     // Non-trivial batch-norm statistics, so that they must round-trip too.
     for (name, var) in vm.data().lock().unwrap().iter() {
         if name.ends_with("running_mean") {

@@ -9,30 +9,37 @@ use std::f64::consts::{PI, TAU};
 
 use common::vehicle::*;
 use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::MavHeader;
 
 use uavdiag::logs::import::{import_file, series_from_messages, ImportConfig};
 use uavdiag::variables::{Var, N_VARS};
 use uavdiag::vehicle::link::VehicleLink;
-use uavdiag::vehicle::replay::{replay, ReplayConfig};
+use uavdiag::vehicle::replay::{replay, ReplayConfig, ReplaySummary};
 
 const BIN: &str = "forum_log_0038_mechanical_failure_quad.bin";
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_bin_replays_as_the_telemetry_of_the_same_flight() {
+/// Replays the real log `name` at 50× to a UDP peer on loopback: the
+/// replay's summary and every message the peer heard.
+async fn replay_to_a_peer(name: &str) -> (ReplaySummary, Vec<(MavHeader, MavMessage)>) {
     let mut peer = Peer::bind().await;
     let link = VehicleLink::open(&format!("udpout:127.0.0.1:{}", peer.port()))
         .await
         .unwrap();
     let cfg = ReplayConfig {
         speed: 50.0,
-        ..ReplayConfig::new(real(BIN))
+        ..ReplayConfig::new(real(name))
     };
     let summary = tokio::time::timeout(WAIT, replay(cfg, link, std::future::pending()))
         .await
         .unwrap()
         .unwrap();
     tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-    let msgs = peer.drain();
+    (summary, peer.drain())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bin_replays_as_the_telemetry_of_the_same_flight() {
+    let (summary, msgs) = replay_to_a_peer(BIN).await;
     assert_eq!(msgs.len() as u64, summary.sent);
     assert!(summary.dataflash.as_ref().unwrap().messages > 9000);
     assert!(msgs
@@ -114,20 +121,7 @@ async fn a_bin_replays_as_the_telemetry_of_the_same_flight() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_text_log_with_nans_replays_to_the_same_ticks_as_its_import() {
     const LOG: &str = "loganalyzer_nan_ac311_quad.log";
-    let mut peer = Peer::bind().await;
-    let link = VehicleLink::open(&format!("udpout:127.0.0.1:{}", peer.port()))
-        .await
-        .unwrap();
-    let cfg = ReplayConfig {
-        speed: 50.0,
-        ..ReplayConfig::new(real(LOG))
-    };
-    let summary = tokio::time::timeout(WAIT, replay(cfg, link, std::future::pending()))
-        .await
-        .unwrap()
-        .unwrap();
-    tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-    let msgs = peer.drain();
+    let (summary, msgs) = replay_to_a_peer(LOG).await;
     assert_eq!(msgs.len() as u64, summary.sent);
     assert!(summary.tlog.is_none());
     let stats = summary.dataflash.as_ref().unwrap();

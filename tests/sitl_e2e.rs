@@ -113,17 +113,7 @@ fn fly(fault: (&str, f64)) -> Flight {
     // Out of the box: the default configuration (the shipped model, found
     // from the project directory) with only the link given.
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut daemon = Reaped::spawn(
-        Command::new(env!("CARGO_BIN_EXE_uavdiag"))
-            .current_dir(root)
-            .args(["run", "--link", &format!("udpin:127.0.0.1:{daemon_port}")])
-            .env("RUST_LOG", "info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped()),
-        "uavdiag run",
-    );
-    let daemon_err = lines(daemon.child.stderr.take().unwrap());
+    let (mut daemon, daemon_err) = spawn_daemon(&format!("udpin:127.0.0.1:{daemon_port}"));
 
     let script = root.join("tests/python/sitl_flight.py");
     let mut flight = Reaped::spawn(
@@ -434,6 +424,23 @@ fn print_diagnosis(d: &Diagnosis, flight: &Flight) {
     }
 }
 
+/// `uavdiag run --link LINK` from the project's root (its shipped model and
+/// config), logging at info: the child (killed at drop) and its stderr lines.
+fn spawn_daemon(link: &str) -> (Reaped, mpsc::Receiver<String>) {
+    let mut daemon = Reaped::spawn(
+        Command::new(env!("CARGO_BIN_EXE_uavdiag"))
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .args(["run", "--link", link])
+            .env("RUST_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        "uavdiag run",
+    );
+    let err = lines(daemon.child.stderr.take().unwrap());
+    (daemon, err)
+}
+
 /// The plumbing against the real autopilot; the diagnosis is measured and
 /// printed, not asserted (the ignored test below does).
 #[test]
@@ -579,17 +586,7 @@ fn uavdiag_finds_a_sitl_gyro_bias_without_false_alarms() {
 fn uavdiag_reaches_sitl_serial0_by_tcpout() {
     let sitl = Sitl::start(SPEEDUP, &[]);
     let link = format!("tcpout:127.0.0.1:{}", sitl.serial0_port());
-    let mut daemon = Reaped::spawn(
-        Command::new(env!("CARGO_BIN_EXE_uavdiag"))
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .args(["run", "--link", &link])
-            .env("RUST_LOG", "info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped()),
-        "uavdiag run",
-    );
-    let daemon_err = lines(daemon.child.stderr.take().unwrap());
+    let (mut daemon, daemon_err) = spawn_daemon(&link);
     let mut log = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(60);
     while !log

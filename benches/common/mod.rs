@@ -3,6 +3,10 @@
 //! message it sends parsed and timed as it arrives, its CPU time from
 //! /proc, and its status reply.
 
+// Each bench prints what it needs of the host.
+#[allow(dead_code)]
+pub mod host;
+
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::Path;

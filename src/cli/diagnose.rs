@@ -24,7 +24,7 @@ use crate::diagnosis::decide::{State, StateChange};
 use crate::diagnosis::Diagnostician;
 use crate::faults::{self, FaultSpec};
 use crate::logs::import::{import_file, ImportConfig, ImportReport, Segment};
-use crate::model::{Engine, EngineInput};
+use crate::model::Engine;
 use crate::plot::{plot_timeline, ShadedSpan, TimelineEntry};
 use crate::series::FlightSeries;
 use crate::telemetry::resample::Tick;
@@ -119,12 +119,7 @@ pub fn diagnose_ticks(
         changes.extend(step.change);
         let mut confidence = 0.0;
         if let Some(request) = step.infer {
-            d.window().copy_into(&mut window);
-            let input = EngineInput {
-                window: &window,
-                run: request.run,
-                index: request.index,
-            };
+            let input = d.engine_input(&request, &mut window);
             match engine.infer(&input) {
                 Ok(inf) => {
                     out.inferences += 1;

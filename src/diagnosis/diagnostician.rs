@@ -18,9 +18,10 @@
 
 use super::config::DecisionConfig;
 use crate::diagnosis::decide::{Decider, State, StateChange};
-use crate::model::Inference;
+use crate::model::{EngineInput, Inference};
 use crate::telemetry::resample::Tick;
 use crate::telemetry::window::Window;
+use crate::variables::Sample;
 
 /// A full window wants an inference: which one it is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -120,6 +121,21 @@ impl Diagnostician {
 
     pub fn window(&self) -> &Window {
         &self.window
+    }
+
+    /// The engine's input for `request`: the window copied into `buf`
+    /// (reused across ticks, so a step allocates nothing).
+    pub fn engine_input<'a>(
+        &self,
+        request: &InferRequest,
+        buf: &'a mut Vec<Sample>,
+    ) -> EngineInput<'a> {
+        self.window.copy_into(buf);
+        EngineInput {
+            window: buf,
+            run: request.run,
+            index: request.index,
+        }
     }
 
     pub fn armed(&self) -> Option<bool> {

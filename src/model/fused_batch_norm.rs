@@ -194,7 +194,7 @@ mod tests {
     use candle_core::{DType, Device, Var};
     use candle_nn::{BatchNormConfig, VarBuilder, VarMap};
 
-    use crate::model::test_support::max_diff;
+    use crate::model::test_support::{assert_gradient_matches, max_diff};
 
     /// candle's training batch norm with random affine parameters, an input
     /// variable with an offset and scale per channel, and a random
@@ -261,37 +261,19 @@ mod tests {
         let (gamma, beta) = bn.weight_and_bias().unwrap();
         let (y, _) = batch_norm_train(&x, gamma, beta, bn.eps()).unwrap();
         let grads = loss(&y, &r).backward().unwrap();
-        let h = 1e-2f32;
         let cases: [(usize, &Tensor, &[usize]); 3] = [
             (0, x.as_tensor(), &[0, 29, 77, 359]),
             (1, gamma, &[0, 2, 4]),
             (2, beta, &[1, 3]),
         ];
         for (which, t, coords) in cases {
-            let g = grads
-                .get(t)
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f32>()
-                .unwrap();
-            for &i in coords {
-                let at = |delta: f32| {
-                    let mut v = t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
-                    v[i] += delta;
-                    let moved = Tensor::from_vec(v, t.shape(), t.device()).unwrap();
-                    let mut args = [x.as_tensor().clone(), gamma.clone(), beta.clone()];
-                    args[which] = moved;
-                    let (y, _) = batch_norm_train(&args[0], &args[1], &args[2], 1e-5).unwrap();
-                    loss(&y, &r).to_scalar::<f32>().unwrap()
-                };
-                let numeric = (at(h) - at(-h)) / (2.0 * h);
-                assert!(
-                    (numeric - g[i]).abs() < 2e-2 * numeric.abs().max(1.0),
-                    "argument {which}[{i}]: backward {} vs finite differences {numeric}",
-                    g[i]
-                );
-            }
+            let what = format!("argument {which}");
+            assert_gradient_matches(&what, t, grads.get(t).unwrap(), coords, |moved| {
+                let mut args = [x.as_tensor().clone(), gamma.clone(), beta.clone()];
+                args[which] = moved;
+                let (y, _) = batch_norm_train(&args[0], &args[1], &args[2], 1e-5).unwrap();
+                loss(&y, &r).to_scalar::<f32>().unwrap()
+            });
         }
     }
 }

@@ -358,7 +358,7 @@ mod tests {
     use candle_core::{DType, Device, Var};
     use candle_nn::{Module, VarBuilder, VarMap};
 
-    use crate::model::test_support::max_diff;
+    use crate::model::test_support::{assert_gradient_matches, max_diff};
 
     fn max_abs(a: &Tensor) -> f32 {
         a.abs()
@@ -448,47 +448,29 @@ mod tests {
         ] {
             let (_vm, conv, x, r) = setup(padding, per_node);
             let grads = loss(&conv.forward(&x).unwrap(), &r).backward().unwrap();
-            let h = 1e-2f32;
             let cases: [(&str, &Tensor, &[usize]); 3] = [
                 ("x", x.as_tensor(), &[0, 7, 40, 143]),
                 ("weight", &conv.weight, &[0, 17, 59, 119]),
                 ("bias", &conv.bias, &[0, 3, 4, 7]),
             ];
             for (name, t, coords) in cases {
-                let g = grads
-                    .get(t)
-                    .unwrap()
-                    .flatten_all()
-                    .unwrap()
-                    .to_vec1::<f32>()
-                    .unwrap();
-                for &i in coords {
-                    let at = |delta: f32| {
-                        let mut v = t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
-                        v[i] += delta;
-                        let moved = Tensor::from_vec(v, t.shape(), t.device()).unwrap();
-                        let y = match name {
-                            "x" => conv.forward_unfused(&moved),
-                            "weight" => GatedConv {
-                                weight: moved,
-                                ..conv.clone()
-                            }
-                            .forward_unfused(&x),
-                            _ => GatedConv {
-                                bias: moved,
-                                ..conv.clone()
-                            }
-                            .forward_unfused(&x),
-                        };
-                        loss(&y.unwrap(), &r).to_scalar::<f32>().unwrap()
+                let what = format!("{padding:?} d{name}");
+                assert_gradient_matches(&what, t, grads.get(t).unwrap(), coords, |moved| {
+                    let y = match name {
+                        "x" => conv.forward_unfused(&moved),
+                        "weight" => GatedConv {
+                            weight: moved,
+                            ..conv.clone()
+                        }
+                        .forward_unfused(&x),
+                        _ => GatedConv {
+                            bias: moved,
+                            ..conv.clone()
+                        }
+                        .forward_unfused(&x),
                     };
-                    let numeric = (at(h) - at(-h)) / (2.0 * h);
-                    assert!(
-                        (numeric - g[i]).abs() < 2e-2 * numeric.abs().max(1.0),
-                        "{padding:?} d{name}[{i}]: fused {} vs finite differences {numeric}",
-                        g[i]
-                    );
-                }
+                    loss(&y.unwrap(), &r).to_scalar::<f32>().unwrap()
+                });
             }
         }
     }

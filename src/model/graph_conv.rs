@@ -16,6 +16,31 @@ pub struct GraphConv {
     pub(crate) a_hat: Tensor,
 }
 
+/// A `[C_out, C_in]` channel-mixing matrix (Kaiming normal) and its `[C_out]`
+/// bias (uniform within ±1/√C_in, as a linear layer's), under `vb`; shared
+/// by the graph convolution and the STGCM's pointwise residual.
+pub(crate) fn channel_mix_params(
+    c_in: usize,
+    c_out: usize,
+    vb: VarBuilder,
+) -> Result<(Tensor, Tensor)> {
+    let bound = 1.0 / (c_in as f64).sqrt();
+    let weight = vb.get_with_hints(
+        (c_out, c_in),
+        "weight",
+        candle_nn::init::DEFAULT_KAIMING_NORMAL,
+    )?;
+    let bias = vb.get_with_hints(
+        c_out,
+        "bias",
+        Init::Uniform {
+            lo: -bound,
+            up: bound,
+        },
+    )?;
+    Ok((weight, bias))
+}
+
 impl GraphConv {
     /// Tensors `weight` and `bias` under `vb`; Â is not a parameter.
     pub fn new(c_in: usize, c_out: usize, a_hat: &Tensor, vb: VarBuilder) -> Result<Self> {
@@ -23,20 +48,7 @@ impl GraphConv {
         if n != m {
             bail!("Â must be square, got {:?}", a_hat.dims());
         }
-        let bound = 1.0 / (c_in as f64).sqrt();
-        let weight = vb.get_with_hints(
-            (c_out, c_in),
-            "weight",
-            candle_nn::init::DEFAULT_KAIMING_NORMAL,
-        )?;
-        let bias = vb.get_with_hints(
-            c_out,
-            "bias",
-            Init::Uniform {
-                lo: -bound,
-                up: bound,
-            },
-        )?;
+        let (weight, bias) = channel_mix_params(c_in, c_out, vb)?;
         Ok(GraphConv {
             weight,
             bias,

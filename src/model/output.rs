@@ -27,7 +27,8 @@ impl Inference {
     }
 }
 
-fn argmax(xs: &[f32]) -> (usize, f32) {
+/// Index and value of the largest element (the first of ties).
+pub(crate) fn argmax(xs: &[f32]) -> (usize, f32) {
     xs.iter()
         .copied()
         .enumerate()

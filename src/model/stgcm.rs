@@ -4,11 +4,11 @@
 //! y = BN(G2(GC(G1(x))) + R(x)).
 
 use candle_core::{bail, DType, Result, Tensor, Var};
-use candle_nn::{BatchNorm, BatchNormConfig, Init, ModuleT, VarBuilder};
+use candle_nn::{BatchNorm, BatchNormConfig, ModuleT, VarBuilder};
 
 use super::fused_batch_norm;
 use super::gated_conv::GatedConv;
-use super::graph_conv::GraphConv;
+use super::graph_conv::{channel_mix_params, GraphConv};
 use super::Tap;
 use crate::model::config::TemporalPadding;
 
@@ -28,20 +28,7 @@ pub struct Pointwise {
 
 impl Pointwise {
     pub fn new(c_in: usize, c_out: usize, vb: VarBuilder) -> Result<Self> {
-        let bound = 1.0 / (c_in as f64).sqrt();
-        let weight = vb.get_with_hints(
-            (c_out, c_in),
-            "weight",
-            candle_nn::init::DEFAULT_KAIMING_NORMAL,
-        )?;
-        let bias = vb.get_with_hints(
-            c_out,
-            "bias",
-            Init::Uniform {
-                lo: -bound,
-                up: bound,
-            },
-        )?;
+        let (weight, bias) = channel_mix_params(c_in, c_out, vb)?;
         Ok(Pointwise { weight, bias })
     }
 }

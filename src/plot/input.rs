@@ -83,16 +83,7 @@ pub fn display_source(s: &FlightSeries) -> &str {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::variables::Var;
-
-    fn span(start_s: f64, end_s: f64) -> ShadedSpan {
-        ShadedSpan {
-            var: Some(Var::Roll),
-            start_s,
-            end_s,
-            label: "bias".into(),
-        }
-    }
+    use crate::plot::span::roll_bias_span as span;
 
     #[test]
     fn spans_outside_the_flight_or_reversed_are_rejected() {

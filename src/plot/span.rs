@@ -21,18 +21,22 @@ impl ShadedSpan {
     }
 }
 
+/// A bias span on roll, for the plot modules' tests.
+#[cfg(test)]
+pub(crate) fn roll_bias_span(start_s: f64, end_s: f64) -> ShadedSpan {
+    ShadedSpan {
+        var: Some(Var::Roll),
+        start_s,
+        end_s,
+        label: "bias".into(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn span(start_s: f64, end_s: f64) -> ShadedSpan {
-        ShadedSpan {
-            var: Some(Var::Roll),
-            start_s,
-            end_s,
-            label: "bias".into(),
-        }
-    }
+    use roll_bias_span as span;
 
     #[test]
     fn a_span_without_variable_applies_everywhere() {

@@ -184,6 +184,20 @@ fn on_i16(s: &mut FaultState, t: f64, v: &mut i16, unit: f64) {
         .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
 }
 
+/// RAW_IMU's and SCALED_IMU's fields (mrad/s, milli-g) of the IMU variable `v`.
+fn on_imu_i16(s: &mut FaultState, t: f64, v: Var, gyro: [&mut i16; 3], acc: [&mut i16; 3]) {
+    let [gx, gy, gz] = gyro;
+    let [ax, ay, az] = acc;
+    match v {
+        Var::RollRate => on_i16(s, t, gx, MRAD_TO_RAD),
+        Var::PitchRate => on_i16(s, t, gy, MRAD_TO_RAD),
+        Var::YawRate => on_i16(s, t, gz, MRAD_TO_RAD),
+        Var::Ax => on_i16(s, t, ax, MG_TO_MS2),
+        Var::Ay => on_i16(s, t, ay, MG_TO_MS2),
+        _ => on_i16(s, t, az, MG_TO_MS2),
+    }
+}
+
 fn on_u16(s: &mut FaultState, t: f64, v: &mut u16) {
     let y = s.apply(t, f32::from(*v));
     *v = f64::from(y).round().clamp(0.0, f64::from(u16::MAX)) as u16;
@@ -209,22 +223,14 @@ fn apply_one(f: &mut LiveFault, t: f64, msg: &mut MavMessage) -> bool {
             let y = s.apply(t, x as f32);
             m.yaw = wrap(f64::from(y)) as f32;
         }
-        (v, RAW_IMU(m)) => match v {
-            Var::RollRate => on_i16(s, t, &mut m.xgyro, MRAD_TO_RAD),
-            Var::PitchRate => on_i16(s, t, &mut m.ygyro, MRAD_TO_RAD),
-            Var::YawRate => on_i16(s, t, &mut m.zgyro, MRAD_TO_RAD),
-            Var::Ax => on_i16(s, t, &mut m.xacc, MG_TO_MS2),
-            Var::Ay => on_i16(s, t, &mut m.yacc, MG_TO_MS2),
-            _ => on_i16(s, t, &mut m.zacc, MG_TO_MS2),
-        },
-        (v, SCALED_IMU(m)) => match v {
-            Var::RollRate => on_i16(s, t, &mut m.xgyro, MRAD_TO_RAD),
-            Var::PitchRate => on_i16(s, t, &mut m.ygyro, MRAD_TO_RAD),
-            Var::YawRate => on_i16(s, t, &mut m.zgyro, MRAD_TO_RAD),
-            Var::Ax => on_i16(s, t, &mut m.xacc, MG_TO_MS2),
-            Var::Ay => on_i16(s, t, &mut m.yacc, MG_TO_MS2),
-            _ => on_i16(s, t, &mut m.zacc, MG_TO_MS2),
-        },
+        (v, RAW_IMU(m)) => {
+            let gyro = [&mut m.xgyro, &mut m.ygyro, &mut m.zgyro];
+            on_imu_i16(s, t, v, gyro, [&mut m.xacc, &mut m.yacc, &mut m.zacc]);
+        }
+        (v, SCALED_IMU(m)) => {
+            let gyro = [&mut m.xgyro, &mut m.ygyro, &mut m.zgyro];
+            on_imu_i16(s, t, v, gyro, [&mut m.xacc, &mut m.yacc, &mut m.zacc]);
+        }
         (v, HIGHRES_IMU(m)) => match v {
             Var::RollRate => on_f32(s, t, &mut m.xgyro),
             Var::PitchRate => on_f32(s, t, &mut m.ygyro),

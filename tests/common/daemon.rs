@@ -3,7 +3,7 @@
 //! of the daemon's own parts (link + health).
 #![allow(dead_code)] // each test binary uses a different subset
 
-pub use super::mavlink::{decode_all, encode};
+pub use super::mavlink::{decode_all, encode, gcs_heartbeat};
 pub use super::net::{free_tcp_port, free_udp_port};
 
 use std::time::Duration;
@@ -38,15 +38,6 @@ pub fn ap_heartbeat() -> MavMessage {
         base_mode: Default::default(),
         system_status: MavState::MAV_STATE_STANDBY,
         mavlink_version: 3,
-    })
-}
-
-pub fn gcs_heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        mavtype: MavType::MAV_TYPE_GCS,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        mavlink_version: 3,
-        ..Default::default()
     })
 }
 

@@ -1,6 +1,6 @@
 //! MAVLink on the test's side, by the mavlink crate (not by uavdiag).
 
-use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavType, HEARTBEAT_DATA};
 use mavlink::{MavHeader, MavlinkReader};
 
 /// One MAVLink 2 frame.
@@ -18,4 +18,14 @@ pub fn decode_all(bytes: &[u8]) -> Vec<(MavHeader, MavMessage)> {
         out.push(x);
     }
     out
+}
+
+/// A ground station's HEARTBEAT.
+pub fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        mavlink_version: 3,
+        ..Default::default()
+    })
 }

@@ -61,17 +61,23 @@ pub fn randomize(vm: &VarMap, seed: u64) {
     }
 }
 
+/// A freshly initialised network of `cfg` (on the association graph, or
+/// without it as `cfg.use_graph` says), its parameters in `vm`.
+pub fn new_network(cfg: &ModelConfig, vm: &VarMap) -> Stdgcn {
+    let dev = Device::Cpu;
+    Stdgcn::new(
+        cfg,
+        &a_hat(cfg.use_graph, &dev).unwrap(),
+        VarBuilder::from_varmap(vm, DType::F32, &dev),
+    )
+    .unwrap()
+}
+
 /// A model of `cfg` with random weights, as the inference API holds it, and
 /// its VarMap (to save it).
 pub fn random_model(cfg: &ModelConfig, seed: u64) -> (VarMap, Diagnoser) {
-    let dev = Device::Cpu;
     let vm = VarMap::new();
-    let model = Stdgcn::new(
-        cfg,
-        &a_hat(cfg.use_graph, &dev).unwrap(),
-        VarBuilder::from_varmap(&vm, DType::F32, &dev),
-    )
-    .unwrap();
+    let model = new_network(cfg, &vm);
     randomize(&vm, seed);
     let (mean, std) = normalisation();
     let meta = ModelMeta::new(cfg.clone(), mean, std, RATE_HZ, Provenance::default());

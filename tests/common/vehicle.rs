@@ -3,12 +3,12 @@
 #![allow(dead_code)] // each test binary uses a different subset
 
 pub use super::data::real;
-pub use super::mavlink::{decode_all, encode};
+pub use super::mavlink::{decode_all, encode, gcs_heartbeat};
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavType, HEARTBEAT_DATA};
+use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavHeader, MavlinkReader};
 use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
@@ -36,15 +36,6 @@ pub fn header(sys: u8, comp: u8) -> MavHeader {
         component_id: comp,
         sequence: 0,
     }
-}
-
-pub fn gcs_heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        mavtype: MavType::MAV_TYPE_GCS,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        mavlink_version: 3,
-        ..Default::default()
-    })
 }
 
 /// One datagram as heard: when (test clock) and its bytes.
