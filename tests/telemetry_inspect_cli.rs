@@ -57,3 +57,39 @@ fn inspect_refuses_bad_options_and_files_clearly() {
     let (ok, _, err) = inspect(&["/nonexistent/flight.tlog"]);
     assert!(!ok && err.contains("/nonexistent/flight.tlog"), "{err}");
 }
+
+/// `--stats` on a real quad: its figures beside the simulator's range. The
+/// Erle-Brain 3's accelerometers are quieter at 10 Hz than any simulated
+/// airframe's (the measured sim-to-real gap), and that is what it says.
+#[test]
+fn inspect_stats_sets_a_real_log_beside_the_simulator() {
+    let bin = real("erlerobot_erlebrain3_stab_althold_quad.bin");
+    let args = [
+        bin.to_str().unwrap(),
+        "--stats",
+        "--sim-flights",
+        "3",
+        "--sim-duration",
+        "40",
+    ];
+    let (ok, out, err) = inspect(&args);
+    assert!(ok, "{err}");
+    assert!(out.contains("over 3 simulated flights"), "{out}");
+    assert!(out.contains("step/tick [sim]"), "{out}");
+    let az = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("az:"))
+        .unwrap_or_default();
+    assert!(az.contains("step below"), "{out}");
+
+    let (ok, json, err) = inspect(&[&args[..], &["--json"]].concat());
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["stats"]["sim"]["flights"], 3);
+    let valid = v["stats"]["log"]["valid_ticks"].as_u64().unwrap();
+    assert!(
+        valid > 2000 && valid <= v["report"]["ticks"].as_u64().unwrap(),
+        "{valid}"
+    );
+    assert_eq!(v["stats"]["log"]["vars"].as_array().unwrap().len(), 16);
+}

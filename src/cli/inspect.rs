@@ -1,11 +1,13 @@
 //! `uavdiag inspect FILE`: what a log contains and what the import made of
 //! it — message counts, time span, stream rates, corrupt and skipped data,
 //! NaN counts, gaps and clock resets, and which of the 16 variables could be
-//! derived (and why not).
+//! derived (and why not); with `--stats`, how its signals compare with the
+//! simulator's ([`super::inspect_stats`]).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use super::inspect_stats::{log_stats, SimRangeArgs};
 use crate::logs::dataflash_extract::DfRateSource;
 use crate::logs::import::{scan_file, ImportConfig, ImportReport};
 use crate::telemetry::extract::{ExtractStats, GyroSource};
@@ -84,14 +86,31 @@ pub struct InspectArgs {
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Also each variable's level, spread and tick-to-tick noise on the
+    /// valid (armed) ticks, beside their range over simulated flights.
+    #[arg(long)]
+    pub stats: bool,
+    #[command(flatten)]
+    pub sim: SimRangeArgs,
 }
 
 pub fn run_cli(args: InspectArgs) -> anyhow::Result<()> {
-    let (_, report) = scan_file(&args.file, &args.import.config())?;
+    let (series, report) = scan_file(&args.file, &args.import.config())?;
+    let stats = match args.stats && !series.is_empty() {
+        true => Some(log_stats(series, report.armed.as_deref(), &args.sim)?),
+        false => None,
+    };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        let value = match &stats {
+            Some(s) => serde_json::json!({ "report": report, "stats": s }),
+            None => serde_json::to_value(&report)?,
+        };
+        println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
         print!("{}", render(&report));
+        if let Some(s) = &stats {
+            print!("{}", super::inspect_stats::render(s));
+        }
     }
     let problems = report.problems();
     if !problems.is_empty() {

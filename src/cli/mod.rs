@@ -6,6 +6,7 @@ pub mod diagnose;
 pub mod flight_source;
 pub mod graph;
 pub mod inspect;
+pub mod inspect_stats;
 pub mod logging;
 pub mod plot;
 pub mod replay;

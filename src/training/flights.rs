@@ -100,7 +100,10 @@ pub fn from_log(path: &Path, import_cfg: &ImportConfig) -> Result<FlightSeries> 
 
 /// Marks the ticks whose arming state is known to be disarmed invalid;
 /// returns how many were valid before.
-fn mark_disarmed_invalid(series: &mut FlightSeries, armed: Option<&[Option<bool>]>) -> usize {
+pub(crate) fn mark_disarmed_invalid(
+    series: &mut FlightSeries,
+    armed: Option<&[Option<bool>]>,
+) -> usize {
     let mut n = 0;
     for (valid, armed) in series.valid.iter_mut().zip(armed.unwrap_or_default()) {
         if *armed == Some(false) && *valid {

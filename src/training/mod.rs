@@ -1,7 +1,8 @@
 //! Training and evaluation: labelled windows from flights, the training
 //! loop, and the scores of a model on flights it never saw.
 //!
-//! - [`flights`]: simulated and imported flights, in parallel.
+//! - [`flights`]: simulated and imported flights, in parallel;
+//!   [`flight_stats`]: their level, spread and noise per variable.
 //! - [`dataset`]: windows, labels, splits, protocols.
 //! - [`train`]: the training loop; [`network`]: the STDGCN or a comparison
 //!   network, which it trains.
@@ -17,6 +18,7 @@ pub mod breakdown;
 pub mod calibration;
 pub mod dataset;
 pub mod epoch_data;
+pub mod flight_stats;
 pub mod flights;
 pub mod metrics;
 pub mod network;
