@@ -23,7 +23,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{bail, ensure, Context, Result};
-use host::{loadavg, machine};
+use host::{env_usize, loadavg, machine};
 use serde::Deserialize;
 use serde_json::json;
 use uavdiag::model::{save, Diagnoser, ModelConfig, StreamingStdgcn, TemporalPadding};
@@ -40,15 +40,6 @@ const CHILD_FLAG: &str = "--full-forward-child";
 // Allocator calls of the streaming step are counted (target: none).
 #[global_allocator]
 static ALLOCATOR: counting_alloc::Counting = counting_alloc::Counting;
-
-fn env_usize(name: &str, default: usize) -> Result<usize> {
-    match std::env::var(name) {
-        Ok(v) => v
-            .parse()
-            .with_context(|| format!("{name}={v:?} is not a count")),
-        Err(_) => Ok(default),
-    }
-}
 
 /// CPU time of this process in ms (every thread): what a step cost even
 /// when other processes preempt it, as they do on a shared machine.

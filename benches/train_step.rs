@@ -28,7 +28,7 @@ use std::time::Instant;
 use anyhow::{bail, ensure, Context, Result};
 use candle_core::{DType, Device, Tensor, D};
 use candle_nn::{loss, AdamW, Optimizer, ParamsAdamW, VarMap};
-use host::{loadavg, machine};
+use host::{env_usize, loadavg, machine};
 use rand::{Rng, SeedableRng};
 use serde::Deserialize;
 use serde_json::json;
@@ -52,15 +52,6 @@ const FIRST_LOSS_TOLERANCE: f64 = 1e-4;
 /// Relative, after Adam updates (its first steps move every weight by
 /// about ±lr whatever the gradient's size, so rounding shows more).
 const LATER_LOSS_TOLERANCE: f64 = 1e-3;
-
-fn env_usize(name: &str, default: usize) -> Result<usize> {
-    match std::env::var(name) {
-        Ok(v) => v
-            .parse()
-            .with_context(|| format!("{name}={v:?} is not a count")),
-        Err(_) => Ok(default),
-    }
-}
 
 /// (user + system CPU time of this process in ms, minor page faults).
 fn rusage() -> (f64, i64) {

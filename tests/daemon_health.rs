@@ -12,10 +12,8 @@ use mavlink::dialects::ardupilotmega::{
 };
 use mavlink::{AsyncMavConnection, MavHeader};
 use uavdiag::classes::FaultClass;
-use uavdiag::daemon::config::SystemId;
 use uavdiag::diagnosis::decide::State;
 use uavdiag::diagnosis::status::DaemonStatus;
-use uavdiag::link::Link;
 use uavdiag::variables::Var;
 
 type Gcs = mavlink::AsyncConnection<MavMessage>;
@@ -79,13 +77,7 @@ async fn answered_by_one_ack(gcs: &Gcs, cmd: MavCmd, param1: f32, result: MavRes
 
 #[tokio::test]
 async fn request_message_round_trip_over_udp() {
-    let port = free_udp_port();
-    let mut link = Link::open(&link_config(
-        format!("udpin:127.0.0.1:{port}"),
-        SystemId::Fixed(1),
-    ))
-    .unwrap();
-    connected(&mut link).await;
+    let (port, link) = udpin_link().await;
     let mut status = DaemonStatus::new(100, 27);
     status.state = State::Fault {
         class: FaultClass::Drift,

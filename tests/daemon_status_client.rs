@@ -10,7 +10,6 @@ use std::time::Duration;
 use common::daemon::*;
 use mavlink::dialects::ardupilotmega::MavResult;
 use uavdiag::classes::FaultClass;
-use uavdiag::daemon::config::SystemId;
 use uavdiag::daemon::status_client::{query, QueryError};
 use uavdiag::diagnosis::decide::State;
 use uavdiag::diagnosis::status::DaemonStatus;
@@ -38,13 +37,7 @@ fn fault_status() -> DaemonStatus {
 }
 
 async fn responder_on_udpin() -> (u16, tokio::task::JoinHandle<Link>) {
-    let port = free_udp_port();
-    let mut link = Link::open(&link_config(
-        format!("udpin:127.0.0.1:{port}"),
-        SystemId::Fixed(1),
-    ))
-    .unwrap();
-    connected(&mut link).await;
+    let (port, link) = udpin_link().await;
     (port, spawn_responder(link, fault_status()))
 }
 

@@ -1,4 +1,5 @@
-//! The machine a bench ran on, for its table's header.
+//! The machine a bench ran on, for its table's header, and its settings
+//! from the environment.
 
 /// The CPU's model name and the number of cores.
 pub fn machine() -> String {
@@ -20,4 +21,15 @@ pub fn loadavg() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_else(|_| "?".into())
+}
+
+/// A count from the environment variable `name`, `default` when unset.
+pub fn env_usize(name: &str, default: usize) -> anyhow::Result<usize> {
+    use anyhow::Context;
+    match std::env::var(name) {
+        Ok(v) => v
+            .parse()
+            .with_context(|| format!("{name}={v:?} is not a count")),
+        Err(_) => Ok(default),
+    }
 }

@@ -102,8 +102,8 @@ pub fn render(s: &LogStats) -> String {
     );
     let _ = writeln!(
         o,
-        "  {:<10} {:<7} {:<31} {:<31} {}",
-        "variable", "unit", "median [sim]", "spread [sim]", "step/tick [sim]"
+        "  {:<10} {:<7} {:<31} {:<31} step/tick [sim]",
+        "variable", "unit", "median [sim]", "spread [sim]"
     );
     for v in Var::ALL {
         let k = v as usize;

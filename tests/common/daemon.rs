@@ -103,6 +103,19 @@ pub async fn connected(link: &mut Link) {
     next_event(link, |e| matches!(e, LinkEvent::Connected).then_some(())).await
 }
 
+/// Our link (system 1) listening on a free UDP port of loopback, connected
+/// (udpin is up once bound): the port and the link.
+pub async fn udpin_link() -> (u16, Link) {
+    let port = free_udp_port();
+    let mut link = Link::open(&link_config(
+        format!("udpin:127.0.0.1:{port}"),
+        SystemId::Fixed(1),
+    ))
+    .unwrap();
+    connected(&mut link).await;
+    (port, link)
+}
+
 /// Polls `cond` every 10 ms for at most [`WAIT`].
 pub async fn eventually(what: &str, mut cond: impl FnMut() -> bool) {
     let t0 = tokio::time::Instant::now();
