@@ -41,7 +41,7 @@ use uavdiag::telemetry::window::WINDOW_LEN;
 
 mod common;
 use common::host::loadavg;
-use common::{cpu_s, model_line, write_model, Daemon};
+use common::{bench_seconds, cpu_s, model_line, write_model, Daemon};
 
 /// Fewest ticks a row may rest on, and the smallest share of the ticks
 /// that wanted an inference that must have been answered.
@@ -227,10 +227,7 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 fn main() {
-    let seconds: f64 = std::env::var("UAVDIAG_BENCH_SECONDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(30.0);
+    let seconds = bench_seconds();
     let built = PathBuf::from(env!("CARGO_BIN_EXE_uavdiag"));
     let dir = std::env::temp_dir().join(format!("uavdiag-latency-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

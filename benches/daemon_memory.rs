@@ -16,7 +16,7 @@ use uavdiag::model::TemporalPadding;
 use uavdiag::sim::{fly, Profile, SimConfig};
 
 mod common;
-use common::{cpu_s, model_line, write_model, Daemon};
+use common::{bench_seconds, cpu_s, model_line, write_model, Daemon};
 
 const TARGET_MB: f64 = 40.0;
 
@@ -90,10 +90,7 @@ fn session(uavdiag: &Path, model: &Path, engine: &str, seconds: f64, label: &'st
 }
 
 fn main() {
-    let seconds: f64 = std::env::var("UAVDIAG_BENCH_SECONDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(30.0);
+    let seconds = bench_seconds();
     let uavdiag = PathBuf::from(env!("CARGO_BIN_EXE_uavdiag"));
     let dir = std::env::temp_dir().join(format!("uavdiag-memory-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

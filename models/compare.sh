@@ -15,6 +15,10 @@
 #
 #   models/compare.sh [OUT_DIR]      (default out/compare)
 #
+# Resumable: a cell (one dataset and training seed) whose .eval.json is in
+# OUT_DIR is skipped. The evaluations of a run that did not finish are kept
+# in models/compare-runs/ (copy them into OUT_DIR to go on from there).
+#
 # Scale is set by the variables below. The defaults are the documented
 # scale (models/README.md says what it costs); TOY=1 is a smoke test of a
 # few minutes (2 flights, 1 epoch, 2 seeds: too small to read anything
@@ -61,6 +65,9 @@ padding() { # arch, protocol -> the STDGCN's padding flag (the others have none)
 for d in "${datasets[@]}"; do
   profile=${d%%:*}; seed=${d##*:}
   for s in "${seeds[@]}"; do
+    # A cell whose evaluation is written is done (the tables read only it):
+    # a run cut off resumes at the next cell, even without its model files.
+    if [ -f "$OUT/paper-$profile-s$s.eval.json" ]; then continue; fi
     files=()
     for a in "${archs[@]}"; do
       f="$OUT/paper-$profile-$a-s$s.safetensors"
@@ -78,6 +85,7 @@ done
 
 # 2. Onboard protocol: the three profiles, held-out seeds, the baseline beside.
 for s in "${seeds[@]}"; do
+  if [ -f "$OUT/onboard-s$s.eval.json" ]; then continue; fi
   files=()
   # The baseline trains on the networks' training flights (seeds 0..N) and is
   # deterministic: fitted once, beside the first seed's networks.

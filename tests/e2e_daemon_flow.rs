@@ -39,13 +39,20 @@ fn arm_time(flight: &uavdiag::sim::SimFlight) -> f64 {
         .expect("the flight arms")
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_flight_from_the_ground_is_idle_then_warms_up_then_healthy_then_idle_then_stale() {
-    let dir = TempDir::new("flow");
-    let model = dir.file("healthy.safetensors");
-    write_model(&model, 10.0, Some(FaultClass::Healthy));
+/// The daemon on a free loopback udpin port, with a 10 Hz model that always
+/// answers `class`: its temp dir (removed at drop), the port, the daemon.
+fn daemon_with_model(name: &str, class: FaultClass) -> (TempDir, u16, Daemon) {
+    let dir = TempDir::new(name);
+    let model = dir.file("model.safetensors");
+    write_model(&model, 10.0, Some(class));
     let port = free_udp_port();
     let daemon = Daemon::start(config(format!("udpin:127.0.0.1:{port}"), &model));
+    (dir, port, daemon)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_flight_from_the_ground_is_idle_then_warms_up_then_healthy_then_idle_then_stale() {
+    let (_dir, port, daemon) = daemon_with_model("flow", FaultClass::Healthy);
 
     let flight = fly(SimConfig {
         seed: 11,
@@ -174,11 +181,7 @@ async fn a_flight_from_the_ground_is_idle_then_warms_up_then_healthy_then_idle_t
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_fault_is_raised_after_the_debounce_and_earned_again_after_a_silence() {
-    let dir = TempDir::new("fault");
-    let model = dir.file("drift.safetensors");
-    write_model(&model, 10.0, Some(FaultClass::Drift));
-    let port = free_udp_port();
-    let daemon = Daemon::start(config(format!("udpin:127.0.0.1:{port}"), &model));
+    let (_dir, port, daemon) = daemon_with_model("fault", FaultClass::Drift);
     // Airborne and armed from the first message.
     let flight = fly(SimConfig {
         seed: 12,

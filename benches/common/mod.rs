@@ -25,6 +25,15 @@ use uavdiag::diagnosis::status::StatusReport;
 use uavdiag::model::{a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn, TemporalPadding};
 use uavdiag::variables::N_VARS;
 
+/// The measured part of each session, in seconds: UAVDIAG_BENCH_SECONDS,
+/// default 30.
+pub fn bench_seconds() -> f64 {
+    std::env::var("UAVDIAG_BENCH_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30.0)
+}
+
 /// A model of the paper's shape with random weights, trained (says its
 /// metadata) at `rate_hz`: memory and speed do not depend on the weights.
 pub fn write_model(path: &Path, padding: TemporalPadding, rate_hz: f64) {

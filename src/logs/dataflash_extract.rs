@@ -263,6 +263,14 @@ mod tests {
         }
     }
 
+    /// A default extractor fed one record of `fmt`: it and what it read.
+    fn extract_one(fmt: &DfFormat, values: &[f64]) -> (DfExtractor, Vec<Observation>) {
+        let mut x = DfExtractor::new(DfConfig::default());
+        let mut out = Vec::new();
+        x.push(fmt, &msg(fmt.type_id, values), &mut out);
+        (x, out)
+    }
+
     fn att() -> DfFormat {
         DfFormat::new(1, 19, "ATT", "QccC", "TimeUS,Roll,Pitch,Yaw")
     }
@@ -514,13 +522,7 @@ mod tests {
             "cccccCC",
             "RollIn,Roll,PitchIn,Pitch,YawIn,Yaw,NavYaw",
         );
-        let mut x = DfExtractor::new(DfConfig::default());
-        let mut out = Vec::new();
-        x.push(
-            &att,
-            &msg(1, &[0.0, 1.0, 0.0, 2.0, 0.0, 3.0, 0.0]),
-            &mut out,
-        );
+        let (x, out) = extract_one(&att, &[0.0, 1.0, 0.0, 2.0, 0.0, 3.0, 0.0]);
         assert!(out.is_empty());
         assert_eq!(
             x.stats().missing_columns["ATT"],
@@ -537,16 +539,8 @@ mod tests {
             "Ihhhhhhhh",
             "TimeMS,Chan1,Chan2,Chan3,Chan4,Chan5,Chan6,Chan7,Chan8",
         );
-        let mut x = DfExtractor::new(DfConfig::default());
-        let mut out = Vec::new();
-        x.push(
-            &rcou,
-            &msg(
-                9,
-                &[100.0, 1100.0, 1200.0, 1300.0, 1400.0, 0.0, 0.0, 0.0, 0.0],
-            ),
-            &mut out,
-        );
+        let values = [100.0, 1100.0, 1200.0, 1300.0, 1400.0, 0.0, 0.0, 0.0, 0.0];
+        let (mut x, mut out) = extract_one(&rcou, &values);
         assert_eq!(
             out[0].reading,
             Reading::Pwm([1100.0, 1200.0, 1300.0, 1400.0])
