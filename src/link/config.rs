@@ -1,6 +1,7 @@
 //! `[link]` of the configuration: the connection and who uavdiag is on it.
 
 use std::fmt;
+use std::path::PathBuf;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
@@ -22,6 +23,37 @@ pub struct LinkConfig {
     pub reconnect_min_s: f64,
     /// Longest delay between reconnection attempts, seconds (doubling from the minimum).
     pub reconnect_max_s: f64,
+    /// `[link.signing]`: MAVLink 2 message signing; None (no section): off.
+    pub signing: Option<SigningOptions>,
+}
+
+/// `[link.signing]`: MAVLink 2 message signing (the `mavlink` crate's).
+/// The key itself never is in the configuration, only the file holding it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigningOptions {
+    /// File holding the 32-byte secret key as 64 hexadecimal digits.
+    pub key_file: PathBuf,
+    /// Where our signing timestamp is kept across restarts.
+    pub timestamp_file: PathBuf,
+    /// Sign everything we send.
+    #[serde(default = "yes")]
+    pub sign_outgoing: bool,
+    /// Accept unsigned frames of every kind (commands included): only for a
+    /// transition while ground stations get the key.
+    #[serde(default)]
+    pub accept_unsigned: bool,
+    /// Accept the autopilot's unsigned telemetry (the messages the diagnosis
+    /// reads): a stock ArduPilot without a key does not sign.
+    #[serde(default = "yes")]
+    pub accept_unsigned_telemetry: bool,
+    /// Our link id in the signature (0..255).
+    #[serde(default)]
+    pub link_id: u8,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for LinkConfig {
@@ -34,6 +66,7 @@ impl Default for LinkConfig {
             autopilot_component: 1,
             reconnect_min_s: 0.5,
             reconnect_max_s: 10.0,
+            signing: None,
         }
     }
 }

@@ -57,6 +57,12 @@ impl Identity {
         })
     }
 
+    /// Who sent this, as [`Identity::classify`] would say, without learning
+    /// anything from it.
+    pub fn peek(&self, header: &MavHeader, msg: &MavMessage) -> Origin {
+        self.clone().classify(header, msg).0
+    }
+
     /// Who sent this; the second value is true when this message made the
     /// autopilot known (its first HEARTBEAT, with an automatic system id).
     pub fn classify(&mut self, header: &MavHeader, msg: &MavMessage) -> (Origin, bool) {

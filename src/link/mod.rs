@@ -16,15 +16,21 @@
 //!   link is down, or the queue is full. Periodic messages make up for it.
 //! - Our [`identity`]: component `component_id` (191) of the autopilot's
 //!   system, learnt from its HEARTBEAT or fixed by configuration.
+//! - [`signing`] (`[link.signing]`): every frame's signature is checked as
+//!   it is read, before anything else looks at it; what the policy refuses
+//!   (unsigned commands, bad signatures, replays) is counted and reported as
+//!   a [`LinkEvent::Refused`], never delivered, and cannot make the autopilot
+//!   known. What we send is signed.
 
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageWriteError;
-use mavlink::{AsyncMavConnection, MavHeader};
+use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavHeader, Message};
 use tokio::sync::mpsc;
-use tracing::{info, warn};
+use tracing::{debug, info, warn};
 
 pub mod backoff;
 pub mod config;
@@ -32,6 +38,7 @@ pub mod counters;
 pub mod endpoint;
 pub mod identity;
 pub mod sequence_gaps;
+pub mod signing;
 pub mod supervisor;
 pub mod transport;
 
@@ -40,6 +47,7 @@ pub use config::{LinkConfig, SystemId};
 pub use endpoint::{check_url, Endpoint};
 pub use identity::{Identity, Origin};
 pub use sequence_gaps::SequenceGaps;
+pub use signing::{Refusal, Signing, SigningError};
 pub use transport::Connection;
 
 use counters::{Counter, LinkCounters};
@@ -73,6 +81,15 @@ pub enum LinkEvent {
         message: Box<MavMessage>,
         origin: Origin,
     },
+    /// A frame refused by `[link.signing]` (counted; not delivered).
+    Refused {
+        header: MavHeader,
+        /// The message's name (COMMAND_LONG…).
+        name: &'static str,
+        /// A command (COMMAND_LONG, COMMAND_INT): what an operator must hear of.
+        command: bool,
+        reason: Refusal,
+    },
 }
 
 /// Counters of the link, as last read.
@@ -97,9 +114,28 @@ pub struct LinkStats {
     pub connects: u64,
     /// Connections after the first.
     pub reconnects: u64,
+    /// `[link.signing]` is on (incoming frames are checked)…
+    pub signing: bool,
+    /// …and what we send is signed.
+    pub signing_outgoing: bool,
+    /// Frames with a valid signature.
+    pub signed_valid: u64,
+    /// Unsigned frames let in (the autopilot's telemetry, or `accept_unsigned`).
+    pub unsigned_accepted: u64,
+    /// Frames refused: unsigned, badly signed, replayed.
+    pub refused_unsigned: u64,
+    pub refused_bad_signature: u64,
+    pub refused_replay: u64,
+    /// Of the refused frames, the commands (COMMAND_LONG / COMMAND_INT).
+    pub refused_commands: u64,
 }
 
 impl LinkStats {
+    /// Every refused frame.
+    pub fn refused(&self) -> u64 {
+        self.refused_unsigned + self.refused_bad_signature + self.refused_replay
+    }
+
     /// Every outgoing message that did not go out.
     pub fn dropped_outgoing(&self) -> u64 {
         self.dropped_no_peer
@@ -120,6 +156,12 @@ struct Counters {
     own_echoes: Counter,
     dropped_no_identity: Counter,
     dropped_queue_full: Counter,
+    signed_valid: Counter,
+    unsigned_accepted: Counter,
+    refused_unsigned: Counter,
+    refused_bad_signature: Counter,
+    refused_replay: Counter,
+    refused_commands: Counter,
 }
 
 impl Counters {
@@ -140,6 +182,25 @@ impl Counters {
             send_errors: l.send_errors.get(),
             connects: l.connects.get(),
             reconnects: l.reconnects.get(),
+            signing: false,
+            signing_outgoing: false,
+            signed_valid: self.signed_valid.get(),
+            unsigned_accepted: self.unsigned_accepted.get(),
+            refused_unsigned: self.refused_unsigned.get(),
+            refused_bad_signature: self.refused_bad_signature.get(),
+            refused_replay: self.refused_replay.get(),
+            refused_commands: self.refused_commands.get(),
+        }
+    }
+
+    fn refused(&self, reason: Refusal, command: bool) {
+        match reason {
+            Refusal::Unsigned => self.refused_unsigned.inc(),
+            Refusal::BadSignature => self.refused_bad_signature.inc(),
+            Refusal::Replay => self.refused_replay.inc(),
+        }
+        if command {
+            self.refused_commands.inc();
         }
     }
 }
@@ -149,9 +210,40 @@ impl Counters {
 struct Shared {
     counters: Counters,
     state: Mutex<(Identity, SequenceGaps)>,
+    signing: Option<Signing>,
+    /// Sequence numbers of signed frames (which we frame ourselves).
+    sequence: AtomicU8,
+    /// A failed write of the timestamp file was told (once until it works).
+    persist_failed: AtomicBool,
 }
 
 impl Shared {
+    fn stats(&self) -> LinkStats {
+        LinkStats {
+            signing: self.signing.is_some(),
+            signing_outgoing: self.signing.as_ref().is_some_and(Signing::signs_outgoing),
+            ..self.counters.snapshot()
+        }
+    }
+
+    /// Writes the signing timestamp when due (`force`: now); a failure is
+    /// logged once, and again after it worked.
+    fn persist_timestamp(&self, force: bool) {
+        let Some(s) = &self.signing else { return };
+        match s.persist(force) {
+            Ok(_) => {
+                if self.persist_failed.swap(false, Ordering::Relaxed) {
+                    info!("signing timestamp written again");
+                }
+            }
+            Err(e) => {
+                if !self.persist_failed.swap(true, Ordering::Relaxed) {
+                    warn!("{e}; after a restart the signing timestamp may go back and peers refuse what we send");
+                }
+            }
+        }
+    }
+
     fn state(&self) -> MutexGuard<'_, (Identity, SequenceGaps)> {
         // A panic elsewhere cannot leave the identity half-written: keep going.
         self.state.lock().unwrap_or_else(|e| e.into_inner())
@@ -162,6 +254,8 @@ impl Shared {
 pub enum LinkError {
     #[error("link.url: {0}")]
     BadUrl(String),
+    #[error(transparent)]
+    Signing(#[from] SigningError),
 }
 
 /// Queues messages for the link; cheap to clone, never blocks.
@@ -217,9 +311,27 @@ impl Link {
             silence_warning: (auto_id && matches!(endpoint, Endpoint::UdpOut(_)))
                 .then_some(SILENT_UDPOUT_WARNING),
         };
+        let signing = cfg.signing.as_ref().map(Signing::open).transpose()?;
+        if let Some(s) = &signing {
+            let o = s.options();
+            info!(
+                "MAVLink signing on (key {}, link id {}): outgoing {}, unsigned commands {}, \
+                 unsigned autopilot telemetry {}; timestamp {} from {}",
+                o.key_file.display(),
+                o.link_id,
+                if o.sign_outgoing { "signed" } else { "NOT signed" },
+                if o.accept_unsigned { "ACCEPTED" } else { "refused" },
+                if o.accept_unsigned || o.accept_unsigned_telemetry { "accepted" } else { "refused" },
+                s.newest_timestamp(),
+                o.timestamp_file.display(),
+            );
+        }
         let shared = Arc::new(Shared {
             counters: Counters::default(),
             state: Mutex::new((Identity::new(cfg), SequenceGaps::default())),
+            signing,
+            sequence: AtomicU8::new(0),
+            persist_failed: AtomicBool::new(false),
         });
         let (out_tx, out_rx) = mpsc::channel(OUT_QUEUE);
         let (ev_tx, ev_rx) = mpsc::channel(EVENT_QUEUE);
@@ -256,7 +368,7 @@ impl Link {
     }
 
     pub fn stats(&self) -> LinkStats {
-        self.shared.counters.snapshot()
+        self.shared.stats()
     }
 
     /// (our system, our component), once known.
@@ -269,9 +381,24 @@ impl Link {
         self.shared.state().0.autopilot()
     }
 
-    /// Sends what is queued (for at most [`FLUSH_TIMEOUT`]) and stops.
+    /// Sends what is queued (for at most [`FLUSH_TIMEOUT`]) and stops; the
+    /// signing timestamp is written last.
     pub async fn close(self) {
         self.task.close().await;
+        self.shared.persist_timestamp(true);
+        if self.shared.signing.is_some() {
+            let s = self.shared.stats();
+            info!(
+                "signing: {} signed frames in, {} unsigned accepted; refused {} unsigned, \
+                 {} bad signature, {} replayed ({} of them commands)",
+                s.signed_valid,
+                s.unsigned_accepted,
+                s.refused_unsigned,
+                s.refused_bad_signature,
+                s.refused_replay,
+                s.refused_commands
+            );
+        }
     }
 }
 
@@ -294,15 +421,58 @@ impl LinkSide for DaemonSide {
         conn: &Connection,
         msg: &MavMessage,
     ) -> Option<Result<usize, MessageWriteError>> {
-        let Some(header) = self.shared.state().0.our_header() else {
+        let Some(mut header) = self.shared.state().0.our_header() else {
             self.shared.counters.dropped_no_identity.inc();
             return None;
         };
+        self.shared.persist_timestamp(false);
+        if let Some(signing) = &self.shared.signing {
+            header.sequence = self.shared.sequence.fetch_add(1, Ordering::Relaxed);
+            if let Some(raw) = signing.sign(header, msg) {
+                return Some(conn.send_raw(&MAVLinkMessageRaw::V2(raw)).await);
+            }
+        }
         Some(conn.send(&header, msg).await)
     }
 
-    async fn frame(&self, header: MavHeader, message: MavMessage) -> bool {
+    async fn frame(&self, header: MavHeader, message: MavMessage, raw: MAVLinkMessageRaw) -> bool {
         let c = &self.shared.counters;
+        if let Some(signing) = &self.shared.signing {
+            // Before anything learns from the frame (its HEARTBEAT would make
+            // the autopilot known).
+            let origin = self.shared.state().0.peek(&header, &message);
+            if origin != Origin::Own {
+                let check = signing.check(&raw);
+                let from_autopilot = origin == Origin::Autopilot;
+                match signing::admit(signing.options(), check, from_autopilot, &message) {
+                    Ok(()) if check == signing::Check::Valid => c.signed_valid.inc(),
+                    Ok(()) => c.unsigned_accepted.inc(),
+                    Err(reason) => {
+                        let command = signing::is_command(&message);
+                        c.refused(reason, command);
+                        debug!(
+                            "refused ({}): {} from {}/{}",
+                            reason.word(),
+                            message.message_name(),
+                            header.system_id,
+                            header.component_id
+                        );
+                        let ev = LinkEvent::Refused {
+                            header,
+                            name: message.message_name(),
+                            command,
+                            reason,
+                        };
+                        // A full queue drops the event, never the link (the
+                        // frame is counted all the same).
+                        return !matches!(
+                            self.events.try_send(ev),
+                            Err(mpsc::error::TrySendError::Closed(_))
+                        );
+                    }
+                }
+            }
+        }
         let (origin, learnt) = {
             let mut st = self.shared.state();
             let (origin, learnt) = st.0.classify(&header, &message);

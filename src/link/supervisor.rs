@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::{MessageReadError, MessageWriteError};
-use mavlink::{AsyncMavConnection, MavHeader};
+use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavHeader, Message};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 use tracing::{debug, info, warn};
@@ -37,9 +37,14 @@ pub trait LinkSide: Send + Sync + 'static {
         item: &Self::Out,
     ) -> impl Future<Output = Option<Result<usize, MessageWriteError>>> + Send;
 
-    /// A frame that decoded; false when nobody takes them any more (the
-    /// link then ends).
-    fn frame(&self, header: MavHeader, message: MavMessage) -> impl Future<Output = bool> + Send;
+    /// A frame that decoded, with its bytes (for its signature); false when
+    /// nobody takes them any more (the link then ends).
+    fn frame(
+        &self,
+        header: MavHeader,
+        message: MavMessage,
+        raw: MAVLinkMessageRaw,
+    ) -> impl Future<Output = bool> + Send;
 
     /// The transport is open (again); false ends the link.
     fn connected(&self) -> impl Future<Output = bool> + Send {
@@ -315,8 +320,8 @@ async fn read_loop<S: LinkSide>(
     let mut waiting = silence_warning;
     loop {
         let r = match waiting {
-            // try_recv is cancel-safe: a partial frame stays buffered.
-            Some(after) => match tokio::time::timeout(after, conn.try_recv()).await {
+            // recv_raw is cancel-safe: a partial frame stays buffered.
+            Some(after) => match tokio::time::timeout(after, conn.recv_raw()).await {
                 Ok(r) => r,
                 Err(_) => {
                     side.silent(after);
@@ -324,16 +329,31 @@ async fn read_loop<S: LinkSide>(
                     continue;
                 }
             },
-            None => conn.try_recv().await,
+            None => conn.recv_raw().await,
         };
         match r {
-            Ok((header, message)) => {
+            Ok(raw) => {
                 waiting = None;
-                c.received.inc();
                 // A udpin peer is known from its first packet on.
                 up.send_if_modified(|up| !std::mem::replace(up, true));
-                if !side.frame(header, message).await {
-                    return "closed".into();
+                // Frames come whole (good CRC) and are decoded here, so the
+                // side also gets the bytes: their signature.
+                let header = MavHeader {
+                    system_id: raw.system_id(),
+                    component_id: raw.component_id(),
+                    sequence: raw.sequence(),
+                };
+                match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+                    Ok(message) => {
+                        c.received.inc();
+                        if !side.frame(header, message, raw).await {
+                            return "closed".into();
+                        }
+                    }
+                    Err(e) => {
+                        c.corrupt_frames.inc();
+                        debug!("undecodable frame: {e}");
+                    }
                 }
             }
             Err(MessageReadError::Parse(e)) => {

@@ -200,7 +200,8 @@ impl LinkSide for PacketSide {
         Some(conn.send_raw(&raw).await)
     }
 
-    async fn frame(&self, header: MavHeader, message: MavMessage) -> bool {
+    async fn frame(&self, header: MavHeader, message: MavMessage, _: MAVLinkMessageRaw) -> bool {
+        // Like a stock ArduPilot without a key: signatures are not looked at.
         self.incoming.send((header, message)).await.is_ok()
     }
 }
