@@ -145,6 +145,23 @@ impl Config {
                 ),
             ));
         }
+        if let Some(sg) = &l.signing {
+            if sg.key_file.as_os_str().is_empty() {
+                return Err(invalid("link.signing.key_file", "is empty"));
+            }
+            if sg.timestamp_file.as_os_str().is_empty() {
+                return Err(invalid("link.signing.timestamp_file", "is empty"));
+            }
+            if sg.timestamp_file == sg.key_file {
+                return Err(invalid(
+                    "link.signing.timestamp_file",
+                    format!(
+                        "{} is link.signing.key_file: the timestamp would overwrite the key",
+                        sg.timestamp_file.display()
+                    ),
+                ));
+            }
+        }
 
         let t = &self.telemetry;
         if !(t.rate_hz.is_finite() && (1.0..=100.0).contains(&t.rate_hz)) {
@@ -374,6 +391,48 @@ mod tests {
         assert!(err("[model]\nthreads = 0\n").starts_with("model.threads: 0"));
         assert!(err("[report]\nstatustext_prefix = \"a b\"\n")
             .starts_with("report.statustext_prefix: 'a b'"));
+    }
+
+    #[test]
+    fn signing_is_off_without_its_section_and_strict_with_it() {
+        assert_eq!(parse("").unwrap().link.signing, None);
+        let c = parse(
+            "[link.signing]\nkey_file = \"/etc/uavdiag/key\"\ntimestamp_file = \"/var/lib/uavdiag/ts\"\n",
+        )
+        .unwrap();
+        let s = c.link.signing.unwrap();
+        assert_eq!(s.key_file, Path::new("/etc/uavdiag/key"));
+        assert_eq!(s.timestamp_file, Path::new("/var/lib/uavdiag/ts"));
+        assert!(s.sign_outgoing);
+        assert!(!s.accept_unsigned, "commands must be signed");
+        assert!(s.accept_unsigned_telemetry);
+        assert_eq!(s.link_id, 0);
+        let c = parse(
+            "[link.signing]\nkey_file = \"k\"\ntimestamp_file = \"t\"\nsign_outgoing = false\n\
+             accept_unsigned = true\naccept_unsigned_telemetry = false\nlink_id = 7\n",
+        )
+        .unwrap();
+        let s = c.link.signing.unwrap();
+        assert!(!s.sign_outgoing && s.accept_unsigned && !s.accept_unsigned_telemetry);
+        assert_eq!(s.link_id, 7);
+    }
+
+    #[test]
+    fn signing_errors_name_the_key() {
+        let e = err("[link.signing]\ntimestamp_file = \"t\"\n");
+        assert!(e.contains("missing field `key_file`"), "{e}");
+        let e = err("[link.signing]\nkey_file = \"k\"\n");
+        assert!(e.contains("missing field `timestamp_file`"), "{e}");
+        let e = err("[link.signing]\nkey_file = \"k\"\ntimestamp_file = \"t\"\nkey = \"00\"\n");
+        assert!(e.contains("unknown field `key`"), "{e}");
+        let e = err("[link.signing]\nkey_file = \"k\"\ntimestamp_file = \"t\"\nlink_id = 256\n");
+        assert!(e.contains("link_id"), "{e}");
+        assert_eq!(
+            err("[link.signing]\nkey_file = \"\"\ntimestamp_file = \"t\"\n"),
+            "link.signing.key_file: is empty"
+        );
+        assert!(err("[link.signing]\nkey_file = \"k\"\ntimestamp_file = \"k\"\n")
+            .starts_with("link.signing.timestamp_file: k is link.signing.key_file"));
     }
 
     #[test]

@@ -24,6 +24,7 @@ pub mod health;
 pub mod host;
 pub mod latency;
 pub mod rates;
+pub mod refusals;
 pub mod requests;
 mod service;
 mod service_manager;

@@ -18,6 +18,7 @@ use crate::daemon::health::{CommandView, Responder};
 use crate::daemon::host::HostMonitor;
 use crate::daemon::latency::LatencyStats;
 use crate::daemon::rates::RateMeter;
+use crate::daemon::refusals::{Refused, RefusalNotices};
 use crate::daemon::requests::StreamRequester;
 use crate::daemon::stale::Watchdog;
 use crate::diagnosis::decide::StateChange;
@@ -81,6 +82,8 @@ pub(super) struct Daemon {
     /// [`ANY_IMU`]), and how many switches were told in the log.
     auto_imu_ids: Vec<u32>,
     imu_switches_told: u64,
+    /// What `[link.signing]` refused, told at a bounded rate.
+    refusals: RefusalNotices,
 }
 
 fn every(period_s: f64) -> Interval {
@@ -125,6 +128,7 @@ impl Daemon {
             link_down: false,
             auto_imu_ids,
             imu_switches_told: 0,
+            refusals: RefusalNotices::default(),
             pipeline,
             started,
             out,
@@ -245,6 +249,22 @@ impl Daemon {
                 system_id,
                 component_id,
             } => info!("diagnosing system {system_id}, component {component_id}"),
+            LinkEvent::Refused {
+                header,
+                name,
+                command,
+                reason,
+            } => {
+                let r = Refused {
+                    reason,
+                    name,
+                    command,
+                    from: (header.system_id, header.component_id),
+                };
+                if let Some(text) = self.refusals.refused(r, now) {
+                    self.tell_refusals(&text);
+                }
+            }
             LinkEvent::Message {
                 header,
                 message,
@@ -350,8 +370,26 @@ impl Daemon {
         }
     }
 
+    /// Log and STATUSTEXT for what signing refused (rate-limited by
+    /// [`RefusalNotices`]), with the totals in the log.
+    fn tell_refusals(&self, text: &str) {
+        let l = &self.link_stats;
+        warn!(
+            "signing: {text} (so far refused: {} unsigned, {} bad signature, {} replayed; {} commands)",
+            l.refused_unsigned, l.refused_bad_signature, l.refused_replay, l.refused_commands
+        );
+        self.send(report::statustext(
+            &self.cfg.report.statustext_prefix,
+            MavSeverity::MAV_SEVERITY_WARNING,
+            text,
+        ));
+    }
+
     fn housekeeping(&mut self) {
         let now = self.now_s();
+        if let Some(text) = self.refusals.due(now) {
+            self.tell_refusals(&text);
+        }
         self.check_stale(now);
         if let Some(r) = &mut self.requester {
             if let Some(m) = r.poll(now) {
@@ -424,6 +462,17 @@ impl Daemon {
         c.foreign_messages = l.foreign_messages;
         c.reconnects = l.reconnects;
         c.dropped_outgoing = l.dropped_outgoing();
+        c.signing = match (l.signing, l.signing_outgoing) {
+            (false, _) => 0,
+            (true, false) => 1,
+            (true, true) => 2,
+        };
+        c.signed_valid = l.signed_valid;
+        c.unsigned_accepted = l.unsigned_accepted;
+        c.refused_unsigned = l.refused_unsigned;
+        c.refused_bad_signature = l.refused_bad_signature;
+        c.refused_replay = l.refused_replay;
+        c.refused_commands = l.refused_commands;
         c.nan_rejected = x.non_finite.values().sum::<u64>() + r.non_finite;
         c.gaps = r.gaps;
         c.clock_resets = r.clock_resets();

@@ -44,6 +44,18 @@ pub struct Counters {
     pub inferences_skipped: u64,
     /// Inferences that failed (the model refused the window or crashed).
     pub inference_errors: u64,
+    /// `[link.signing]`: 0 off, 1 incoming checked, 2 and outgoing signed.
+    pub signing: u64,
+    /// Frames with a valid signature.
+    pub signed_valid: u64,
+    /// Unsigned frames let in (autopilot telemetry, or `accept_unsigned`).
+    pub unsigned_accepted: u64,
+    /// Frames refused unsigned, with a bad signature, as replays.
+    pub refused_unsigned: u64,
+    pub refused_bad_signature: u64,
+    pub refused_replay: u64,
+    /// Of the refused frames, the commands.
+    pub refused_commands: u64,
 }
 
 /// Everything the daemon can tell about itself.
@@ -109,7 +121,11 @@ fn sat(n: u64) -> i32 {
 /// MAVLink id of the message the body rates are read from: 27 RAW_IMU, 26
 /// SCALED_IMU, 116/129 SCALED_IMU2/3, 105 HIGHRES_IMU, 30 ATTITUDE; -1 none
 /// yet), counters INT `st_corrupt`, `st_lost`, `st_foreign`, `st_nan`, `st_gaps`, `st_clkrst`,
-/// `st_reconn`, `st_dropped`, `st_infer`, `st_skipped`, `st_inf_err`, and
+/// `st_reconn`, `st_dropped`, `st_infer`, `st_skipped`, `st_inf_err`,
+/// signing INT `st_signing` (0 off, 1 incoming checked, 2 and outgoing
+/// signed), `st_sig_ok` (valid signatures), `st_uns_ok` (unsigned let in),
+/// `st_rf_uns`, `st_rf_bad`, `st_rf_rep` (refused: unsigned, bad signature,
+/// replayed), `st_rf_cmd` (refused commands), and
 /// `st_uptime` INT (s). `st_state` 4 is idle (vehicle disarmed).
 pub fn status_values(s: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
     let t = time_boot_ms;
@@ -142,6 +158,13 @@ pub fn status_values(s: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
         named_int("st_infer", sat(c.inferences), t),
         named_int("st_skipped", sat(c.inferences_skipped), t),
         named_int("st_inf_err", sat(c.inference_errors), t),
+        named_int("st_signing", sat(c.signing), t),
+        named_int("st_sig_ok", sat(c.signed_valid), t),
+        named_int("st_uns_ok", sat(c.unsigned_accepted), t),
+        named_int("st_rf_uns", sat(c.refused_unsigned), t),
+        named_int("st_rf_bad", sat(c.refused_bad_signature), t),
+        named_int("st_rf_rep", sat(c.refused_replay), t),
+        named_int("st_rf_cmd", sat(c.refused_commands), t),
         named_int(
             "st_uptime",
             s.uptime_s.max(0.0).min(i32::MAX as f64) as i32,
@@ -305,6 +328,24 @@ impl StatusReport {
                 n("st_clkrst")
             ),
         );
+        match int("st_signing") {
+            Some(mode @ 1..) => row(
+                &mut out,
+                "signing",
+                format!(
+                    "{}; signed in {}, unsigned accepted {}; refused: unsigned {}, bad signature {}, replayed {} ({} commands)",
+                    if mode >= 2 { "on, outgoing signed" } else { "on, outgoing NOT signed" },
+                    n("st_sig_ok"),
+                    n("st_uns_ok"),
+                    n("st_rf_uns"),
+                    n("st_rf_bad"),
+                    n("st_rf_rep"),
+                    n("st_rf_cmd")
+                ),
+            ),
+            Some(_) => row(&mut out, "signing", "off".into()),
+            None => {}
+        }
         if let Some(u) = int("st_uptime") {
             row(&mut out, "uptime", duration(u64::try_from(u).unwrap_or(0)));
         }
