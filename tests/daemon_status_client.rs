@@ -51,7 +51,7 @@ async fn responder_on_udpin() -> (u16, tokio::task::JoinHandle<Link>) {
 #[tokio::test]
 async fn query_collects_the_whole_reply() {
     let (port, responder) = responder_on_udpin().await;
-    let r = query(&format!("udpout:127.0.0.1:{port}"), WAIT, (0, 191))
+    let r = query(&format!("udpout:127.0.0.1:{port}"), WAIT, (0, 191), None)
         .await
         .unwrap();
     assert!(r.is_complete());
@@ -65,6 +65,7 @@ async fn query_collects_the_whole_reply() {
         &format!("udpout:127.0.0.1:{port}"),
         Duration::from_millis(700),
         (9, 191),
+        None,
     )
     .await
     .unwrap_err();

@@ -6,8 +6,9 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use mavlink::dialects::ardupilotmega::MavResult;
 
-use crate::daemon::status_client::query;
+use crate::daemon::status_client::{query, RequestSigning};
 use crate::link::endpoint::check_url;
+use crate::link::signing::load_key;
 
 /// Arguments of `uavdiag status`.
 #[derive(Debug, Clone, clap::Args)]
@@ -25,6 +26,14 @@ pub struct StatusArgs {
     /// uavdiag's component id.
     #[arg(long, default_value_t = 191, value_name = "ID")]
     pub target_component: u8,
+    /// Sign the request (MAVLink 2 signing) with the key in FILE: 64
+    /// hexadecimal digits, the daemon's `link.signing.key_file`. A daemon
+    /// with `accept_unsigned = false` answers only signed requests.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<std::path::PathBuf>,
+    /// The link id in the request's signature (with --signing-key).
+    #[arg(long, default_value_t = 0, value_name = "ID")]
+    pub signing_link_id: u8,
 }
 
 /// `uavdiag status`.
@@ -36,6 +45,16 @@ pub fn run_cli(args: StatusArgs) -> anyhow::Result<()> {
             args.timeout
         );
     }
+    let signing = match &args.signing_key {
+        Some(path) => Some(RequestSigning {
+            key: load_key(path).map_err(|e| {
+                // The key file's error names the daemon's key; here it is ours.
+                anyhow::anyhow!("--signing-key: {}", e.to_string().replacen("link.signing.key_file ", "", 1))
+            })?,
+            link_id: args.signing_link_id,
+        }),
+        None => None,
+    };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -44,6 +63,7 @@ pub fn run_cli(args: StatusArgs) -> anyhow::Result<()> {
         &args.link,
         Duration::from_secs_f64(args.timeout),
         (args.target_system, args.target_component),
+        signing.as_ref(),
     ))?;
     print!("{}", report.render());
     match report.ack {
@@ -72,6 +92,8 @@ mod tests {
             timeout: 1.0,
             target_system: 0,
             target_component: 191,
+            signing_key: None,
+            signing_link_id: 0,
         };
         let e = run_cli(args.clone()).unwrap_err().to_string();
         assert!(e.starts_with("--link: unknown scheme 'udp'"), "{e}");
@@ -83,5 +105,17 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.starts_with("--timeout: -1"), "{e}");
+        let missing = std::env::temp_dir().join("uavdiag-no-such-key");
+        let e = run_cli(StatusArgs {
+            link: "udpout:127.0.0.1:14550".into(),
+            signing_key: Some(missing.clone()),
+            ..args
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.starts_with(&format!("--signing-key: {}: cannot read it", missing.display())),
+            "{e}"
+        );
     }
 }

@@ -1,6 +1,9 @@
 //! The status client: ask a running uavdiag for its status the way a ground
 //! station would (system 255, component 190, MAV_CMD_REQUEST_MESSAGE for
 //! ONBOARD_COMPUTER_STATUS), collect the reply burst and print it as a table.
+//! With a key (`--signing-key`), the request is signed by the `mavlink`
+//! crate (MAVLink 2 signing); replies with a bad signature are then dropped
+//! by the crate, unsigned ones still read.
 
 use std::time::Duration;
 
@@ -8,7 +11,7 @@ use mavlink::dialects::ardupilotmega::{
     MavCmd, MavMessage, MavResult, COMMAND_LONG_DATA, ONBOARD_COMPUTER_STATUS_DATA,
 };
 use mavlink::error::MessageReadError;
-use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion, MessageData};
+use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion, MessageData, SigningConfig};
 use tokio::time::Instant;
 
 use crate::diagnosis::status::StatusReport;
@@ -50,12 +53,27 @@ pub fn status_request(target: (u8, u8), confirmation: u8) -> MavMessage {
     })
 }
 
-/// Sends the request to `target` (system 0 = any) over `url` and gathers the
-/// replies until the burst is complete, refused, or `timeout` passes.
+/// How the request is signed: the key and our link id in the signature.
+#[derive(Clone)]
+pub struct RequestSigning {
+    pub key: [u8; 32],
+    pub link_id: u8,
+}
+
+impl std::fmt::Debug for RequestSigning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "RequestSigning {{ link_id: {} }}", self.link_id)
+    }
+}
+
+/// Sends the request to `target` (system 0 = any) over `url`, signed with
+/// `signing` if given, and gathers the replies until the burst is complete,
+/// refused, or `timeout` passes.
 pub async fn query(
     url: &str,
     timeout: Duration,
     target: (u8, u8),
+    signing: Option<&RequestSigning>,
 ) -> Result<StatusReport, QueryError> {
     let deadline = Instant::now() + timeout;
     let open = tokio::time::timeout_at(deadline, mavlink::connect_async::<MavMessage>(url));
@@ -76,6 +94,11 @@ pub async fn query(
     };
     conn.set_protocol_version(MavlinkVersion::V2);
     conn.set_allow_recv_any_version(true);
+    if let Some(s) = signing {
+        // Signed request (timestamp: the clock, as the crate keeps it);
+        // replies: signed ones checked, unsigned ones accepted.
+        conn.setup_signing(Some(SigningConfig::new(s.key, s.link_id, true, true)));
+    }
     let header = MavHeader {
         system_id: u32::from(GCS_IDS.0),
         component_id: GCS_IDS.1,

@@ -224,6 +224,7 @@ where
                 &format!("udpout:127.0.0.1:{port}"),
                 timeout,
                 (0, DAEMON_COMPONENT),
+                None,
             )
             .await
             .map_err(|e| e.to_string()),
