@@ -41,7 +41,8 @@ PREFIX = "uavdiag: "
 NAMED_INTS = {
     "diag_state", "diag_cls", "diag_var", "st_state", "st_fill", "st_len",
     "st_imu", "st_corrupt", "st_lost", "st_foreign", "st_nan", "st_gaps", "st_clkrst",
-    "st_reconn", "st_dropped", "st_infer", "st_skipped", "st_inf_err", "st_uptime",
+    "st_reconn", "st_dropped", "st_infer", "st_skipped", "st_inf_err", "st_signing",
+    "st_sig_ok", "st_uns_ok", "st_rf_uns", "st_rf_bad", "st_rf_rep", "st_rf_cmd", "st_uptime",
 }
 NAMED_FLOATS = {
     "diag_conf", "diag_fill", "st_inf_ms", "st_inf_med", "st_inf_p99",
