@@ -319,9 +319,21 @@ impl Link {
                  unsigned autopilot telemetry {}; timestamp {} from {}",
                 o.key_file.display(),
                 o.link_id,
-                if o.sign_outgoing { "signed" } else { "NOT signed" },
-                if o.accept_unsigned { "ACCEPTED" } else { "refused" },
-                if o.accept_unsigned || o.accept_unsigned_telemetry { "accepted" } else { "refused" },
+                if o.sign_outgoing {
+                    "signed"
+                } else {
+                    "NOT signed"
+                },
+                if o.accept_unsigned {
+                    "ACCEPTED"
+                } else {
+                    "refused"
+                },
+                if o.accept_unsigned || o.accept_unsigned_telemetry {
+                    "accepted"
+                } else {
+                    "refused"
+                },
                 s.newest_timestamp(),
                 o.timestamp_file.display(),
             );
@@ -450,6 +462,13 @@ impl LinkSide for DaemonSide {
                     Err(reason) => {
                         let command = signing::is_command(&message);
                         c.refused(reason, command);
+                        if from_autopilot {
+                            // It arrived: no gap in the autopilot's sequence
+                            // (a stock ArduPilot streams unsigned messages
+                            // the diagnosis does not read, all refused).
+                            let gaps = self.shared.state().1.observe(header.sequence);
+                            c.lost_frames.add(gaps);
+                        }
                         debug!(
                             "refused ({}): {} from {}/{}",
                             reason.word(),
@@ -588,6 +607,120 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[tokio::test]
+    async fn signing_refuses_unsigned_commands_and_counts_without_false_losses() {
+        use mavlink::dialects::ardupilotmega::{
+            MavAutopilot, COMMAND_LONG_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA,
+        };
+        use mavlink::{MAVLinkV2MessageRaw, SigningConfig, SigningData};
+        let dir = std::env::temp_dir().join(format!("uavdiag-link-signing-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let key = [9u8; 32];
+        let hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
+        std::fs::write(dir.join("key"), hex).unwrap();
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let cfg = LinkConfig {
+            url: format!("tcpin:127.0.0.1:{port}"),
+            signing: Some(config::SigningOptions {
+                key_file: dir.join("key"),
+                timestamp_file: dir.join("ts"),
+                sign_outgoing: true,
+                accept_unsigned: false,
+                accept_unsigned_telemetry: true,
+                link_id: 0,
+            }),
+            ..LinkConfig::default()
+        };
+        let mut link = Link::open(&cfg).unwrap();
+        let mut peer = connect_within(port).await;
+        let h = |sys: u32, comp: u8, sequence: u8| MavHeader {
+            system_id: sys,
+            component_id: comp,
+            sequence,
+        };
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            ..HEARTBEAT_DATA::default()
+        });
+        let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA::default());
+        let mut bytes = Vec::new();
+        // The autopilot, unsigned: HEARTBEAT (read), GPS_RAW_INT (not read:
+        // refused), ATTITUDE (read), in sequence 0, 1, 2.
+        mavlink::write_v2_msg(&mut bytes, h(1, 1, 0), &hb).unwrap();
+        let gps = MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA::default());
+        mavlink::write_v2_msg(&mut bytes, h(1, 1, 1), &gps).unwrap();
+        let att = MavMessage::ATTITUDE(ATTITUDE_DATA::default());
+        mavlink::write_v2_msg(&mut bytes, h(1, 1, 2), &att).unwrap();
+        // A ground station: unsigned command (refused), then signed (read).
+        mavlink::write_v2_msg(&mut bytes, h(255, 190, 0), &cmd).unwrap();
+        let gcs = SigningData::from_config(SigningConfig::new(key, 1, true, false));
+        let mut signed = MAVLinkV2MessageRaw::new();
+        signed.serialize_message_for_signing(h(255, 190, 1), &cmd);
+        gcs.sign_message(&mut signed);
+        bytes.extend_from_slice(signed.raw_bytes());
+        tokio::io::AsyncWriteExt::write_all(&mut peer, &bytes)
+            .await
+            .unwrap();
+        let refused = next_event(&mut link, |e| matches!(e, LinkEvent::Refused { .. })).await;
+        let LinkEvent::Refused {
+            name,
+            command,
+            reason,
+            ..
+        } = refused
+        else {
+            unreachable!()
+        };
+        assert_eq!(
+            (name, command, reason),
+            ("GPS_RAW_INT", false, Refusal::Unsigned)
+        );
+        let refused = next_event(&mut link, |e| matches!(e, LinkEvent::Refused { .. })).await;
+        let LinkEvent::Refused {
+            name,
+            command,
+            reason,
+            header,
+        } = refused
+        else {
+            unreachable!()
+        };
+        assert_eq!(
+            (name, command, reason),
+            ("COMMAND_LONG", true, Refusal::Unsigned)
+        );
+        assert_eq!((header.system_id, header.component_id), (255, 190));
+        let got = next_event(&mut link, |e| {
+            matches!(e, LinkEvent::Message { message, .. } if matches!(**message, MavMessage::COMMAND_LONG(_)))
+        })
+        .await;
+        let LinkEvent::Message { header, .. } = got else {
+            unreachable!()
+        };
+        assert_eq!(header.sequence, 1, "the signed one");
+        let s = link.stats();
+        assert!(s.signing && s.signing_outgoing);
+        assert_eq!((s.signed_valid, s.unsigned_accepted), (1, 2));
+        assert_eq!(
+            (s.refused_unsigned, s.refused_commands, s.refused()),
+            (2, 1, 2)
+        );
+        assert_eq!(s.lost_frames, 0, "a refused frame is not a lost one");
+        assert_eq!(link.autopilot(), Some((1, 1)));
+        link.close().await;
+        let stored: u64 = std::fs::read_to_string(dir.join("ts"))
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap();
+        assert!(stored > 0);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[tokio::test]
