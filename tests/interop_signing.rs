@@ -98,7 +98,11 @@ fn signed_requests_are_answered_and_unsigned_replayed_or_forged_ones_refused() {
         .status()
         .unwrap();
     assert!(killed.success());
-    let daemon_status = wait(&mut daemon, Duration::from_secs(10), "uavdiag after SIGTERM");
+    let daemon_status = wait(
+        &mut daemon,
+        Duration::from_secs(10),
+        "uavdiag after SIGTERM",
+    );
     let log: Vec<String> = daemon_err.try_iter().collect();
     let context = format!(
         "peer stderr:\n{}\npeer stdout:\n{}\nuavdiag log:\n{}",
@@ -106,8 +110,14 @@ fn signed_requests_are_answered_and_unsigned_replayed_or_forged_ones_refused() {
         stdout.join("\n"),
         log.join("\n")
     );
-    assert!(status.success(), "the pymavlink peer failed ({status})\n{context}");
-    assert!(daemon_status.success(), "uavdiag exited with {daemon_status}\n{context}");
+    assert!(
+        status.success(),
+        "the pymavlink peer failed ({status})\n{context}"
+    );
+    assert!(
+        daemon_status.success(),
+        "uavdiag exited with {daemon_status}\n{context}"
+    );
 
     let s: serde_json::Value = serde_json::from_str(stdout.last().expect("a summary"))
         .unwrap_or_else(|e| panic!("summary: {e}\n{context}"));
@@ -127,7 +137,10 @@ fn signed_requests_are_answered_and_unsigned_replayed_or_forged_ones_refused() {
     assert_eq!(c("st_rf_bad"), 1, "{s}");
     assert_eq!(c("st_rf_cmd"), 3, "{s}");
     assert!(c("st_sig_ok") >= 2, "{s}");
-    assert!(c("st_uns_ok") >= 1, "the vehicle's unsigned HEARTBEATs: {s}");
+    assert!(
+        c("st_uns_ok") >= 1,
+        "the vehicle's unsigned HEARTBEATs: {s}"
+    );
     // The first refusal is told at once; the next ones wait (rate limit).
     let texts: Vec<&str> = s["statustexts"]
         .as_array()
@@ -142,11 +155,15 @@ fn signed_requests_are_answered_and_unsigned_replayed_or_forged_ones_refused() {
         "{texts:?}"
     );
     assert!(
-        log.iter().any(|l| l.contains("signing: refused unsigned COMMAND_LONG 255/190")),
+        log.iter()
+            .any(|l| l.contains("signing: refused unsigned COMMAND_LONG 255/190")),
         "{context}"
     );
 
-    assert!(signed_ok, "uavdiag status --signing-key failed:\n{signed_err}\n{context}");
+    assert!(
+        signed_ok,
+        "uavdiag status --signing-key failed:\n{signed_err}\n{context}"
+    );
     assert!(
         signed_out.contains("signing      on, outgoing signed; signed in "),
         "{signed_out}"

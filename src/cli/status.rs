@@ -49,7 +49,10 @@ pub fn run_cli(args: StatusArgs) -> anyhow::Result<()> {
         Some(path) => Some(RequestSigning {
             key: load_key(path).map_err(|e| {
                 // The key file's error names the daemon's key; here it is ours.
-                anyhow::anyhow!("--signing-key: {}", e.to_string().replacen("link.signing.key_file ", "", 1))
+                anyhow::anyhow!(
+                    "--signing-key: {}",
+                    e.to_string().replacen("link.signing.key_file ", "", 1)
+                )
             })?,
             link_id: args.signing_link_id,
         }),
@@ -114,7 +117,10 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(
-            e.starts_with(&format!("--signing-key: {}: cannot read it", missing.display())),
+            e.starts_with(&format!(
+                "--signing-key: {}: cannot read it",
+                missing.display()
+            )),
             "{e}"
         );
     }

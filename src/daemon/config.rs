@@ -431,8 +431,10 @@ mod tests {
             err("[link.signing]\nkey_file = \"\"\ntimestamp_file = \"t\"\n"),
             "link.signing.key_file: is empty"
         );
-        assert!(err("[link.signing]\nkey_file = \"k\"\ntimestamp_file = \"k\"\n")
-            .starts_with("link.signing.timestamp_file: k is link.signing.key_file"));
+        assert!(
+            err("[link.signing]\nkey_file = \"k\"\ntimestamp_file = \"k\"\n")
+                .starts_with("link.signing.timestamp_file: k is link.signing.key_file")
+        );
     }
 
     #[test]

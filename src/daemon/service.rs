@@ -18,7 +18,7 @@ use crate::daemon::health::{CommandView, Responder};
 use crate::daemon::host::HostMonitor;
 use crate::daemon::latency::LatencyStats;
 use crate::daemon::rates::RateMeter;
-use crate::daemon::refusals::{Refused, RefusalNotices};
+use crate::daemon::refusals::{RefusalNotices, Refused};
 use crate::daemon::requests::StreamRequester;
 use crate::daemon::stale::Watchdog;
 use crate::diagnosis::decide::StateChange;

@@ -80,7 +80,10 @@ fn parse_key(bytes: &[u8]) -> Result<[u8; 32], String> {
         return Err("it is empty".into());
     }
     if let Some((i, c)) = text.char_indices().find(|(_, c)| !c.is_ascii_hexdigit()) {
-        return Err(format!("'{c}' at character {} is not a hexadecimal digit", i + 1));
+        return Err(format!(
+            "'{c}' at character {} is not a hexadecimal digit",
+            i + 1
+        ));
     }
     if text.len() != 64 {
         return Err(format!("{} hexadecimal digits, not 64", text.len()));
@@ -126,9 +129,12 @@ impl TimestampStore {
             what,
         };
         let t = text.trim();
-        let n: u64 = t
-            .parse()
-            .map_err(|_| bad(format!("'{}' is not a whole number", t.chars().take(40).collect::<String>())))?;
+        let n: u64 = t.parse().map_err(|_| {
+            bad(format!(
+                "'{}' is not a whole number",
+                t.chars().take(40).collect::<String>()
+            ))
+        })?;
         if n > TIMESTAMP_MAX {
             return Err(bad(format!("{n} does not fit in 48 bits")));
         }
@@ -163,7 +169,12 @@ pub fn start_timestamp(stored: Option<u64>, now: u64) -> u64 {
 }
 
 /// A frame signed with `key` at `timestamp` by `header`, the crate's way.
-fn signed_at(key: &[u8; 32], link_id: u8, header: MavHeader, timestamp: u64) -> MAVLinkV2MessageRaw {
+fn signed_at(
+    key: &[u8; 32],
+    link_id: u8,
+    header: MavHeader,
+    timestamp: u64,
+) -> MAVLinkV2MessageRaw {
     let mut raw = MAVLinkV2MessageRaw::new();
     raw.serialize_message_for_signing(header, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
     raw.signature_timestamp_bytes_mut()
@@ -250,7 +261,10 @@ pub fn is_telemetry(msg: &MavMessage) -> bool {
 /// A command (what the daemon answers): never let in unsigned unless
 /// `accept_unsigned`.
 pub fn is_command(msg: &MavMessage) -> bool {
-    matches!(msg, MavMessage::COMMAND_LONG(_) | MavMessage::COMMAND_INT(_))
+    matches!(
+        msg,
+        MavMessage::COMMAND_LONG(_) | MavMessage::COMMAND_INT(_)
+    )
 }
 
 /// The policy: whether a frame goes through. Bad signatures and replays never
@@ -320,8 +334,14 @@ impl Signing {
         Ok(Signing::with_start(opts, key, store, start))
     }
 
-    fn with_start(opts: &SigningOptions, key: [u8; 32], store: TimestampStore, start: u64) -> Signing {
-        let incoming = SigningData::from_config(SigningConfig::new(key, opts.link_id, false, false));
+    fn with_start(
+        opts: &SigningOptions,
+        key: [u8; 32],
+        store: TimestampStore,
+        start: u64,
+    ) -> Signing {
+        let incoming =
+            SigningData::from_config(SigningConfig::new(key, opts.link_id, false, false));
         seed(&incoming, &key, start);
         let outgoing = opts.sign_outgoing.then(|| {
             let d = SigningData::from_config(SigningConfig::new(key, opts.link_id, true, false));
@@ -423,7 +443,8 @@ mod tests {
     struct Dir(PathBuf);
     impl Dir {
         fn new(name: &str) -> Dir {
-            let p = std::env::temp_dir().join(format!("uavdiag-signing-{name}-{}", std::process::id()));
+            let p =
+                std::env::temp_dir().join(format!("uavdiag-signing-{name}-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&p);
             std::fs::create_dir_all(&p).unwrap();
             Dir(p)
@@ -474,7 +495,10 @@ mod tests {
 
     #[test]
     fn a_key_file_is_64_hex_digits() {
-        assert_eq!(parse_key(format!("  {KEY_HEX}\n").as_bytes()).unwrap(), key());
+        assert_eq!(
+            parse_key(format!("  {KEY_HEX}\n").as_bytes()).unwrap(),
+            key()
+        );
         assert_eq!(parse_key(KEY_HEX.to_uppercase().as_bytes()).unwrap(), key());
         let err = |b: &[u8]| parse_key(b).unwrap_err();
         assert_eq!(err(b"\n"), "it is empty");
@@ -491,10 +515,19 @@ mod tests {
         let dir = Dir::new("keyerr");
         let path = dir.0.join("key");
         let e = load_key(&path).unwrap_err().to_string();
-        assert!(e.starts_with(&format!("link.signing.key_file {}: cannot read it:", path.display())), "{e}");
+        assert!(
+            e.starts_with(&format!(
+                "link.signing.key_file {}: cannot read it:",
+                path.display()
+            )),
+            "{e}"
+        );
         std::fs::write(&path, "secret").unwrap();
         let e = load_key(&path).unwrap_err().to_string();
-        assert!(e.contains("'s' at character 1 is not a hexadecimal digit"), "{e}");
+        assert!(
+            e.contains("'s' at character 1 is not a hexadecimal digit"),
+            "{e}"
+        );
         assert!(e.contains(&path.display().to_string()), "{e}");
     }
 
@@ -516,8 +549,14 @@ mod tests {
         assert!(e.contains("'12ab' is not a whole number"), "{e}");
         std::fs::write(store.path(), format!("{}", 1u64 << 50)).unwrap();
         assert!(store.load().unwrap_err().to_string().contains("48 bits"));
-        let e = TimestampStore::new(&dir.0.join("no/such/dir/ts")).save(1).unwrap_err().to_string();
-        assert!(e.starts_with("link.signing.timestamp_file ") && e.contains("cannot write"), "{e}");
+        let e = TimestampStore::new(&dir.0.join("no/such/dir/ts"))
+            .save(1)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("link.signing.timestamp_file ") && e.contains("cannot write"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -529,10 +568,17 @@ mod tests {
         let ahead = timestamp_now() + 1_000_000_000;
         std::fs::write(&o.timestamp_file, format!("{ahead}\n")).unwrap();
         let s = Signing::open(&o).unwrap();
-        let start = TimestampStore::new(&o.timestamp_file).load().unwrap().unwrap();
+        let start = TimestampStore::new(&o.timestamp_file)
+            .load()
+            .unwrap()
+            .unwrap();
         assert!(start > ahead, "the start is written back at once");
         let raw = s.sign(gcs(), &command()).unwrap();
-        assert!(raw.signature_timestamp() >= start, "{} < {start}", raw.signature_timestamp());
+        assert!(
+            raw.signature_timestamp() >= start,
+            "{} < {start}",
+            raw.signature_timestamp()
+        );
         assert_eq!(raw.signature_link_id(), 3);
         let second = s.sign(gcs(), &command()).unwrap();
         assert!(second.signature_timestamp() > raw.signature_timestamp());
@@ -541,7 +587,10 @@ mod tests {
         assert!(peer.verify_signature(&raw));
         assert!(!s.persist(false).unwrap(), "not due yet");
         assert!(s.persist(true).unwrap());
-        let saved = TimestampStore::new(&o.timestamp_file).load().unwrap().unwrap();
+        let saved = TimestampStore::new(&o.timestamp_file)
+            .load()
+            .unwrap()
+            .unwrap();
         assert_eq!(saved, second.signature_timestamp());
         // A restart goes on from there.
         let again = Signing::open(&o).unwrap();
@@ -553,7 +602,12 @@ mod tests {
     fn incoming_frames_are_told_apart() {
         let dir = Dir::new("check");
         let o = opts(&dir);
-        let s = Signing::with_start(&o, key(), TimestampStore::new(&o.timestamp_file), timestamp_now());
+        let s = Signing::with_start(
+            &o,
+            key(),
+            TimestampStore::new(&o.timestamp_file),
+            timestamp_now(),
+        );
         let peer = SigningData::from_config(SigningConfig::new(key(), 1, true, false));
         let first = from_peer(&peer, &command());
         assert_eq!(s.check(&first), Check::Valid);
@@ -561,15 +615,23 @@ mod tests {
         let second = from_peer(&peer, &command());
         assert_eq!(s.check(&second), Check::Valid);
         let stranger = SigningData::from_config(SigningConfig::new([7; 32], 1, true, false));
-        assert_eq!(s.check(&from_peer(&stranger, &command())), Check::BadSignature);
+        assert_eq!(
+            s.check(&from_peer(&stranger, &command())),
+            Check::BadSignature
+        );
         let mut plain = MAVLinkV2MessageRaw::new();
         plain.serialize_message(gcs(), &command());
         assert_eq!(s.check(&MAVLinkMessageRaw::V2(plain)), Check::Unsigned);
         // An altered payload breaks the signature.
-        let MAVLinkMessageRaw::V2(mut tampered) = from_peer(&peer, &command()) else { unreachable!() };
+        let MAVLinkMessageRaw::V2(mut tampered) = from_peer(&peer, &command()) else {
+            unreachable!()
+        };
         // (10: the payload's first byte, after the magic and the 9-byte header.)
         tampered.as_mut_slice()[10] ^= 0xff;
-        assert_eq!(s.check(&MAVLinkMessageRaw::V2(tampered)), Check::BadSignature);
+        assert_eq!(
+            s.check(&MAVLinkMessageRaw::V2(tampered)),
+            Check::BadSignature
+        );
     }
 
     #[test]
@@ -578,22 +640,49 @@ mod tests {
         let o = opts(&dir);
         let att = MavMessage::ATTITUDE(ATTITUDE_DATA::default());
         assert_eq!(admit(&o, Check::Valid, false, &command()), Ok(()));
-        assert_eq!(admit(&o, Check::Unsigned, false, &command()), Err(Refusal::Unsigned));
-        assert_eq!(admit(&o, Check::Unsigned, true, &command()), Err(Refusal::Unsigned), "not even from the autopilot");
-        assert_eq!(admit(&o, Check::Unsigned, true, &att), Ok(()), "the autopilot's telemetry");
-        assert_eq!(admit(&o, Check::Unsigned, false, &att), Err(Refusal::Unsigned), "telemetry from elsewhere");
-        assert_eq!(admit(&o, Check::BadSignature, true, &att), Err(Refusal::BadSignature));
-        assert_eq!(admit(&o, Check::Replay, false, &command()), Err(Refusal::Replay));
+        assert_eq!(
+            admit(&o, Check::Unsigned, false, &command()),
+            Err(Refusal::Unsigned)
+        );
+        assert_eq!(
+            admit(&o, Check::Unsigned, true, &command()),
+            Err(Refusal::Unsigned),
+            "not even from the autopilot"
+        );
+        assert_eq!(
+            admit(&o, Check::Unsigned, true, &att),
+            Ok(()),
+            "the autopilot's telemetry"
+        );
+        assert_eq!(
+            admit(&o, Check::Unsigned, false, &att),
+            Err(Refusal::Unsigned),
+            "telemetry from elsewhere"
+        );
+        assert_eq!(
+            admit(&o, Check::BadSignature, true, &att),
+            Err(Refusal::BadSignature)
+        );
+        assert_eq!(
+            admit(&o, Check::Replay, false, &command()),
+            Err(Refusal::Replay)
+        );
         let strict = SigningOptions {
             accept_unsigned_telemetry: false,
             ..o.clone()
         };
-        assert_eq!(admit(&strict, Check::Unsigned, true, &att), Err(Refusal::Unsigned));
+        assert_eq!(
+            admit(&strict, Check::Unsigned, true, &att),
+            Err(Refusal::Unsigned)
+        );
         let open = SigningOptions {
             accept_unsigned: true,
             ..o
         };
         assert_eq!(admit(&open, Check::Unsigned, false, &command()), Ok(()));
-        assert_eq!(admit(&open, Check::Replay, false, &command()), Err(Refusal::Replay));
+        assert_eq!(
+            admit(&open, Check::Replay, false, &command()),
+            Err(Refusal::Replay)
+        );
     }
 }
