@@ -20,6 +20,14 @@ fn every_key_is_in_the_shipped_file_with_a_comment() {
     // Every key of the full configuration, optional ones included.
     let mut full = Config::default();
     full.telemetry.request_interval_ms = Some(50);
+    full.link.signing = Some(uavdiag::link::config::SigningOptions {
+        key_file: "/etc/uavdiag/signing.key".into(),
+        timestamp_file: "/var/lib/uavdiag/signing.timestamp".into(),
+        sign_outgoing: true,
+        accept_unsigned: false,
+        accept_unsigned_telemetry: true,
+        link_id: 0,
+    });
     let table = toml::Table::try_from(&full).unwrap();
     let mut checked = 0;
     for (section, keys) in &table {
@@ -32,8 +40,16 @@ fn every_key_is_in_the_shipped_file_with_a_comment() {
             .iter()
             .position(|l| l.trim_start().starts_with('['))
             .map_or(lines.len(), |i| start + 1 + i);
-        let keys = keys.as_table().unwrap();
-        for key in keys.keys() {
+        // A sub-table ([link.signing], commented out in the shipped file)
+        // is documented inside its section.
+        let mut names = Vec::new();
+        for (key, value) in keys.as_table().unwrap() {
+            match value.as_table() {
+                Some(sub) => names.extend(sub.keys().cloned()),
+                None => names.push(key.clone()),
+            }
+        }
+        for key in &names {
             let at = (start..end)
                 .find(|&i| {
                     let l = lines[i].trim_start_matches('#').trim();
