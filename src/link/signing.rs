@@ -95,6 +95,25 @@ fn parse_key(bytes: &[u8]) -> Result<[u8; 32], String> {
     Ok(key)
 }
 
+/// A key anyone on the machine can read is no secret: say so (the daemon
+/// still starts; the operator decides).
+fn warn_if_world_readable(path: &Path) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        if let Ok(meta) = std::fs::metadata(path) {
+            let mode = meta.permissions().mode();
+            if mode & 0o004 != 0 {
+                tracing::warn!(
+                    "link.signing.key_file {}: readable by every user (mode {:o}); chmod 640 or 600",
+                    path.display(),
+                    mode & 0o777
+                );
+            }
+        }
+    }
+}
+
 /// The file our signing timestamp is kept in: one decimal number.
 #[derive(Debug, Clone)]
 pub struct TimestampStore {
@@ -327,6 +346,7 @@ impl Signing {
     /// on). Every error names the file and what is wrong with it.
     pub fn open(opts: &SigningOptions) -> Result<Signing, SigningError> {
         let key = load_key(&opts.key_file)?;
+        warn_if_world_readable(&opts.key_file);
         let store = TimestampStore::new(&opts.timestamp_file);
         let stored = store.load()?;
         let start = start_timestamp(stored, timestamp_now());
@@ -413,7 +433,7 @@ impl Signing {
     }
 
     /// Writes the newest timestamp when it changed and [`PERSIST_EVERY`]
-    /// has passed (or at once with `now`); Ok(false) when nothing was due.
+    /// has passed (at once with `force`); Ok(false) when nothing was due.
     pub fn persist(&self, force: bool) -> Result<bool, SigningError> {
         let newest = {
             let k = self.kept();
