@@ -14,7 +14,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::child::{lines, python, wait};
+use common::child::{end_interop, lines, python, wait};
 use common::e2e::{write_model, TempDir};
 use uavdiag::classes::FaultClass;
 
@@ -75,30 +75,15 @@ fn pymavlink_decodes_everything_uavdiag_sends_and_gets_its_health() {
     let stdout: Vec<String> = out.try_iter().collect();
     let stderr: Vec<String> = err.try_iter().collect();
 
-    let killed = Command::new("kill")
-        .args(["-TERM", &daemon.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let daemon_status = wait(&mut daemon, Duration::from_secs(5), "uavdiag after SIGTERM");
-    let daemon_log: Vec<String> = daemon_err.try_iter().collect();
-    let context = format!(
-        "peer stderr:\n{}\npeer stdout:\n{}\nuavdiag log:\n{}",
-        stderr.join("\n"),
-        stdout.join("\n"),
-        daemon_log.join("\n")
+    let end = end_interop(
+        status,
+        &stdout,
+        &stderr,
+        &mut daemon,
+        &daemon_err,
+        Duration::from_secs(5),
     );
-    assert!(
-        status.success(),
-        "the pymavlink peer failed ({status})\n{context}"
-    );
-    assert!(
-        daemon_status.success(),
-        "uavdiag exited with {daemon_status}\n{context}"
-    );
-
-    let summary: serde_json::Value = serde_json::from_str(stdout.last().expect("a summary"))
-        .unwrap_or_else(|e| panic!("summary: {e}\n{context}"));
+    let summary = end.summary;
     eprintln!("{summary:#}");
     assert_eq!(summary["errors"].as_array().unwrap().len(), 0);
     let n = |t: &str| summary["by_type"][t].as_u64().unwrap_or(0);

@@ -22,7 +22,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::child::{lines, python, wait};
+use common::child::{end_interop, lines, python, wait};
 use common::cli::uavdiag;
 use common::e2e::{write_model, TempDir};
 use common::net::free_udp_port;
@@ -93,34 +93,15 @@ fn signed_requests_are_answered_and_unsigned_replayed_or_forged_ones_refused() {
     ]);
     let (plain_ok, _, plain_err) = uavdiag(&["status", "--link", &link, "--timeout", "2"]);
 
-    let killed = Command::new("kill")
-        .args(["-TERM", &daemon.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let daemon_status = wait(
+    let end = end_interop(
+        status,
+        &stdout,
+        &stderr,
         &mut daemon,
+        &daemon_err,
         Duration::from_secs(10),
-        "uavdiag after SIGTERM",
     );
-    let log: Vec<String> = daemon_err.try_iter().collect();
-    let context = format!(
-        "peer stderr:\n{}\npeer stdout:\n{}\nuavdiag log:\n{}",
-        stderr.join("\n"),
-        stdout.join("\n"),
-        log.join("\n")
-    );
-    assert!(
-        status.success(),
-        "the pymavlink peer failed ({status})\n{context}"
-    );
-    assert!(
-        daemon_status.success(),
-        "uavdiag exited with {daemon_status}\n{context}"
-    );
-
-    let s: serde_json::Value = serde_json::from_str(stdout.last().expect("a summary"))
-        .unwrap_or_else(|e| panic!("summary: {e}\n{context}"));
+    let (s, log, context) = (end.summary, end.daemon_log, end.context);
     eprintln!("{s:#}");
     assert_eq!(s["signed_answered"], true, "{s}");
     assert_eq!(s["unsigned_answered"], false, "{s}");

@@ -101,3 +101,53 @@ impl Drop for Reaped {
         }
     }
 }
+
+/// How an interop run ended: the peer's JSON summary (its last stdout
+/// line), the daemon's log, and both outputs as one text for messages.
+pub struct InteropEnd {
+    pub summary: serde_json::Value,
+    pub daemon_log: Vec<String>,
+    pub context: String,
+}
+
+/// Ends an interop run: SIGTERM to the daemon, at most `daemon_wait` for it
+/// to exit; panics, with both sides' output, unless the peer (`peer`, its
+/// `stdout` and `stderr` lines) and the daemon exited cleanly and the peer
+/// printed a JSON summary last.
+pub fn end_interop(
+    peer: ExitStatus,
+    stdout: &[String],
+    stderr: &[String],
+    daemon: &mut Child,
+    daemon_err: &mpsc::Receiver<String>,
+    daemon_wait: Duration,
+) -> InteropEnd {
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &daemon.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let daemon_status = wait(daemon, daemon_wait, "uavdiag after SIGTERM");
+    let daemon_log: Vec<String> = daemon_err.try_iter().collect();
+    let context = format!(
+        "peer stderr:\n{}\npeer stdout:\n{}\nuavdiag log:\n{}",
+        stderr.join("\n"),
+        stdout.join("\n"),
+        daemon_log.join("\n")
+    );
+    assert!(
+        peer.success(),
+        "the pymavlink peer failed ({peer})\n{context}"
+    );
+    assert!(
+        daemon_status.success(),
+        "uavdiag exited with {daemon_status}\n{context}"
+    );
+    let summary = serde_json::from_str(stdout.last().expect("a summary"))
+        .unwrap_or_else(|e| panic!("summary: {e}\n{context}"));
+    InteropEnd {
+        summary,
+        daemon_log,
+        context,
+    }
+}
