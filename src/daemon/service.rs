@@ -373,7 +373,7 @@ impl Daemon {
     /// Log and STATUSTEXT for what signing refused (rate-limited by
     /// [`RefusalNotices`]), with the totals in the log.
     fn tell_refusals(&self, text: &str) {
-        let l = &self.link_stats;
+        let l = &self.link_stats.signing_counts;
         warn!(
             "signing: {text} (so far refused: {} unsigned, {} bad signature, {} replayed; {} commands)",
             l.refused_unsigned, l.refused_bad_signature, l.refused_replay, l.refused_commands
@@ -467,12 +467,7 @@ impl Daemon {
             (true, false) => 1,
             (true, true) => 2,
         };
-        c.signed_valid = l.signed_valid;
-        c.unsigned_accepted = l.unsigned_accepted;
-        c.refused_unsigned = l.refused_unsigned;
-        c.refused_bad_signature = l.refused_bad_signature;
-        c.refused_replay = l.refused_replay;
-        c.refused_commands = l.refused_commands;
+        c.signing_counts = l.signing_counts;
         c.nan_rejected = x.non_finite.values().sum::<u64>() + r.non_finite;
         c.gaps = r.gaps;
         c.clock_resets = r.clock_resets();

@@ -15,6 +15,7 @@ use mavlink::{Message, MessageData};
 use super::decide::State;
 use super::report::{named_float, named_int};
 use crate::classes::FaultClass;
+use crate::link::SigningCounts;
 use crate::model::Inference;
 use crate::telemetry::imu_source::ImuSource;
 use crate::variables::Var;
@@ -46,16 +47,8 @@ pub struct Counters {
     pub inference_errors: u64,
     /// `[link.signing]`: 0 off, 1 incoming checked, 2 and outgoing signed.
     pub signing: u64,
-    /// Frames with a valid signature.
-    pub signed_valid: u64,
-    /// Unsigned frames let in (autopilot telemetry, or `accept_unsigned`).
-    pub unsigned_accepted: u64,
-    /// Frames refused unsigned, with a bad signature, as replays.
-    pub refused_unsigned: u64,
-    pub refused_bad_signature: u64,
-    pub refused_replay: u64,
-    /// Of the refused frames, the commands.
-    pub refused_commands: u64,
+    /// What signing let in and refused.
+    pub signing_counts: SigningCounts,
 }
 
 /// Everything the daemon can tell about itself.
@@ -159,12 +152,12 @@ pub fn status_values(s: &DaemonStatus, time_boot_ms: u32) -> Vec<MavMessage> {
         named_int("st_skipped", sat(c.inferences_skipped), t),
         named_int("st_inf_err", sat(c.inference_errors), t),
         named_int("st_signing", sat(c.signing), t),
-        named_int("st_sig_ok", sat(c.signed_valid), t),
-        named_int("st_uns_ok", sat(c.unsigned_accepted), t),
-        named_int("st_rf_uns", sat(c.refused_unsigned), t),
-        named_int("st_rf_bad", sat(c.refused_bad_signature), t),
-        named_int("st_rf_rep", sat(c.refused_replay), t),
-        named_int("st_rf_cmd", sat(c.refused_commands), t),
+        named_int("st_sig_ok", sat(c.signing_counts.signed_valid), t),
+        named_int("st_uns_ok", sat(c.signing_counts.unsigned_accepted), t),
+        named_int("st_rf_uns", sat(c.signing_counts.refused_unsigned), t),
+        named_int("st_rf_bad", sat(c.signing_counts.refused_bad_signature), t),
+        named_int("st_rf_rep", sat(c.signing_counts.refused_replay), t),
+        named_int("st_rf_cmd", sat(c.signing_counts.refused_commands), t),
         named_int(
             "st_uptime",
             s.uptime_s.max(0.0).min(i32::MAX as f64) as i32,

@@ -47,7 +47,7 @@ pub use config::{LinkConfig, SystemId};
 pub use endpoint::{check_url, Endpoint};
 pub use identity::{Identity, Origin};
 pub use sequence_gaps::SequenceGaps;
-pub use signing::{Refusal, Signing, SigningError};
+pub use signing::{Refusal, Signing, SigningCounts, SigningError};
 pub use transport::Connection;
 
 use counters::{Counter, LinkCounters};
@@ -118,22 +118,14 @@ pub struct LinkStats {
     pub signing: bool,
     /// …and what we send is signed.
     pub signing_outgoing: bool,
-    /// Frames with a valid signature.
-    pub signed_valid: u64,
-    /// Unsigned frames let in (the autopilot's telemetry, or `accept_unsigned`).
-    pub unsigned_accepted: u64,
-    /// Frames refused: unsigned, badly signed, replayed.
-    pub refused_unsigned: u64,
-    pub refused_bad_signature: u64,
-    pub refused_replay: u64,
-    /// Of the refused frames, the commands (COMMAND_LONG / COMMAND_INT).
-    pub refused_commands: u64,
+    /// What signing let in and refused.
+    pub signing_counts: SigningCounts,
 }
 
 impl LinkStats {
     /// Every refused frame.
     pub fn refused(&self) -> u64 {
-        self.refused_unsigned + self.refused_bad_signature + self.refused_replay
+        self.signing_counts.refused()
     }
 
     /// Every outgoing message that did not go out.
@@ -184,12 +176,14 @@ impl Counters {
             reconnects: l.reconnects.get(),
             signing: false,
             signing_outgoing: false,
-            signed_valid: self.signed_valid.get(),
-            unsigned_accepted: self.unsigned_accepted.get(),
-            refused_unsigned: self.refused_unsigned.get(),
-            refused_bad_signature: self.refused_bad_signature.get(),
-            refused_replay: self.refused_replay.get(),
-            refused_commands: self.refused_commands.get(),
+            signing_counts: SigningCounts {
+                signed_valid: self.signed_valid.get(),
+                unsigned_accepted: self.unsigned_accepted.get(),
+                refused_unsigned: self.refused_unsigned.get(),
+                refused_bad_signature: self.refused_bad_signature.get(),
+                refused_replay: self.refused_replay.get(),
+                refused_commands: self.refused_commands.get(),
+            },
         }
     }
 
@@ -399,7 +393,7 @@ impl Link {
         self.task.close().await;
         self.shared.persist_timestamp(true);
         if self.shared.signing.is_some() {
-            let s = self.shared.stats();
+            let s = self.shared.stats().signing_counts;
             info!(
                 "signing: {} signed frames in, {} unsigned accepted; refused {} unsigned, \
                  {} bad signature, {} replayed ({} of them commands)",
@@ -706,9 +700,19 @@ mod tests {
         assert_eq!(header.sequence, 1, "the signed one");
         let s = link.stats();
         assert!(s.signing && s.signing_outgoing);
-        assert_eq!((s.signed_valid, s.unsigned_accepted), (1, 2));
         assert_eq!(
-            (s.refused_unsigned, s.refused_commands, s.refused()),
+            (
+                s.signing_counts.signed_valid,
+                s.signing_counts.unsigned_accepted
+            ),
+            (1, 2)
+        );
+        assert_eq!(
+            (
+                s.signing_counts.refused_unsigned,
+                s.signing_counts.refused_commands,
+                s.refused()
+            ),
             (2, 1, 2)
         );
         assert_eq!(s.lost_frames, 0, "a refused frame is not a lost one");

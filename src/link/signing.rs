@@ -44,6 +44,28 @@ pub fn timestamp_now() -> u64 {
     (us.saturating_sub(u128::from(EPOCH_2015_UNIX_S) * 1_000_000) / 10) as u64
 }
 
+/// What signing let in and refused, counted since start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SigningCounts {
+    /// Frames with a valid signature.
+    pub signed_valid: u64,
+    /// Unsigned frames let in (the autopilot's telemetry, or `accept_unsigned`).
+    pub unsigned_accepted: u64,
+    /// Frames refused: unsigned, badly signed, replayed.
+    pub refused_unsigned: u64,
+    pub refused_bad_signature: u64,
+    pub refused_replay: u64,
+    /// Of the refused frames, the commands (COMMAND_LONG / COMMAND_INT).
+    pub refused_commands: u64,
+}
+
+impl SigningCounts {
+    /// Every refused frame.
+    pub fn refused(&self) -> u64 {
+        self.refused_unsigned + self.refused_bad_signature + self.refused_replay
+    }
+}
+
 /// What is wrong with a key file or a timestamp file; names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum SigningError {
