@@ -51,9 +51,7 @@ use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavSeverity, ATTITUDE
 use uavdiag::classes::FaultClass;
 use uavdiag::daemon::status_client;
 use uavdiag::diagnosis::status::StatusReport;
-use uavdiag::model::{
-    a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn, TemporalPadding,
-};
+use uavdiag::model::{a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn, TemporalPadding};
 use uavdiag::sim::{fly, Profile, SimConfig, StreamRates};
 use uavdiag::variables::{Var, N_VARS};
 
@@ -112,7 +110,7 @@ struct Figures {
 
 impl Figures {
     fn table(&self, plan: &Plan) -> String {
-        let mut s = String::new();
+        let mut s = String::from("| figure | value |\n|---|---|\n");
         let mut row = |k: &str, v: String| {
             let _ = writeln!(s, "| {k} | {v} |");
         };
@@ -152,7 +150,10 @@ impl Figures {
             "link drops / seen stale",
             format!("{} / {}", self.drops, self.stales),
         );
-        row("reboots / floods", format!("{} / {}", self.reboots, self.floods));
+        row(
+            "reboots / floods",
+            format!("{} / {}", self.reboots, self.floods),
+        );
         row(
             "kernel UDP receive drops (whole host)",
             self.kernel_drops.to_string(),
@@ -276,7 +277,9 @@ fn rss_kb(pid: u32) -> u64 {
 }
 
 fn fd_count(pid: u32) -> usize {
-    std::fs::read_dir(format!("/proc/{pid}/fd")).unwrap().count()
+    std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .unwrap()
+        .count()
 }
 
 /// UDP datagrams the kernel dropped for full receive buffers, on the whole
@@ -318,7 +321,7 @@ impl XorShift {
     fn garbage(&mut self) -> Vec<u8> {
         let len = 1 + (self.next() % 120) as usize;
         let mut v: Vec<u8> = (0..len).map(|_| self.next() as u8).collect();
-        if self.next() % 2 == 0 {
+        if self.next().is_multiple_of(2) {
             v[0] = 0xFD;
         }
         v
@@ -588,7 +591,10 @@ fn soak(plan: &Plan) -> Figures {
 
     // Memory and descriptors after the warm-up cycle.
     let after: Vec<&(f64, u64, usize)> = rss_fd.iter().filter(|s| s.0 >= CYCLE_S).collect();
-    assert!(after.len() >= 2, "too few samples after warm-up: {rss_fd:?}");
+    assert!(
+        after.len() >= 2,
+        "too few samples after warm-up: {rss_fd:?}"
+    );
     fig.samples = after.len();
     fig.rss_start_kb = after[0].1;
     fig.rss_end_kb = after.last().unwrap().1;
@@ -627,7 +633,10 @@ fn soak(plan: &Plan) -> Figures {
 
     // Alive to the end, no panic, a clean stop.
     assert_eq!(fig.panics, 0, "the daemon panicked:\n{log}");
-    assert!(exit.success(), "the daemon's exit on SIGTERM: {exit:?}\n{log}");
+    assert!(
+        exit.success(),
+        "the daemon's exit on SIGTERM: {exit:?}\n{log}"
+    );
 
     // Memory and descriptors flat.
     let growth = fig.rss_end_kb.saturating_sub(fig.rss_start_kb);
@@ -652,8 +661,7 @@ fn soak(plan: &Plan) -> Figures {
             .collect()
     };
     for c in 0..cycles {
-        let end = ((plan.vehicle_s - c as f64 * CYCLE_S).min(CYCLE_S)).max(0.0);
-        if end < CYCLE_S {
+        if plan.vehicle_s - (c as f64) * CYCLE_S < CYCLE_S {
             break; // a partial last cycle is not judged event by event
         }
         let during = cycle_texts(c, FAULT_ON, FAULT_OFF);
@@ -730,7 +738,11 @@ fn soak(plan: &Plan) -> Figures {
         n("st_foreign"),
         fig.foreign
     );
-    assert!(n("st_infer") > 0 && n("st_inf_err") == 0, "{}", status.render());
+    assert!(
+        n("st_infer") > 0 && n("st_inf_err") == 0,
+        "{}",
+        status.render()
+    );
     fig
 }
 
