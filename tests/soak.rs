@@ -93,6 +93,9 @@ struct Figures {
     bad_crc: u64,
     undecodable: u64,
     garbage: u64,
+    /// Valid frames that junk datagrams happen to hold (a start byte, a
+    /// known id, a CRC that matches by chance), as the test's decoder reads them.
+    garbage_frames: u64,
     foreign: u64,
     nan: u64,
     status_requests: u64,
@@ -140,6 +143,10 @@ impl Figures {
                 "{} / {} / {} / {} / {} / {}",
                 self.good, self.bad_crc, self.undecodable, self.garbage, self.foreign, self.nan
             ),
+        );
+        row(
+            "junk datagrams that hold a valid frame",
+            self.garbage_frames.to_string(),
         );
         row("messages heard from the daemon", self.heard.to_string());
         row(
@@ -538,7 +545,13 @@ fn soak(plan: &Plan) -> Figures {
                     2 => {
                         // A burst of junk datagrams.
                         for _ in 0..8 {
-                            send(&rng.garbage());
+                            let junk = rng.garbage();
+                            // Random bytes can hold a whole valid frame: the
+                            // 12 h run's daemon counted one more foreign
+                            // message than was sent. It is a frame, to the
+                            // daemon as to any decoder.
+                            fig.garbage_frames += decode_all(&junk).len() as u64;
+                            send(&junk);
                             fig.garbage += 1;
                         }
                     }
@@ -733,10 +746,12 @@ fn soak(plan: &Plan) -> Figures {
     );
     assert!(
         n("st_foreign") >= fig.foreign
-            && n("st_foreign") <= fig.foreign + fig.status_requests + fig.kernel_drops,
-        "foreign {} for {} sent",
+            && n("st_foreign")
+                <= fig.foreign + fig.status_requests + fig.kernel_drops + fig.garbage_frames,
+        "foreign {} for {} sent ({} junk datagrams held a valid frame)",
         n("st_foreign"),
-        fig.foreign
+        fig.foreign,
+        fig.garbage_frames
     );
     assert!(
         n("st_infer") > 0 && n("st_inf_err") == 0,
