@@ -546,10 +546,10 @@ fn soak(plan: &Plan) -> Figures {
                         // A burst of junk datagrams.
                         for _ in 0..8 {
                             let junk = rng.garbage();
-                            // Random bytes can hold a whole valid frame: the
-                            // 12 h run's daemon counted one more foreign
-                            // message than was sent. It is a frame, to the
-                            // daemon as to any decoder.
+                            // Random bytes can hold a whole valid frame, which
+                            // is a frame to the daemon too. (The 12 h run's
+                            // one foreign message too many is not explained
+                            // by this: its junk held none by this decoder.)
                             fig.garbage_frames += decode_all(&junk).len() as u64;
                             send(&junk);
                             fig.garbage += 1;
