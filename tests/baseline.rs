@@ -4,7 +4,7 @@
 //! faulty variable.
 
 use uavdiag::classes::N_CLASSES;
-use uavdiag::sim::Profile;
+use uavdiag::sim::{Profile, SimDomain};
 use uavdiag::training::baseline::{Baseline, BaselineConfig};
 use uavdiag::training::dataset::{measured_vars, Dataset, DatasetConfig};
 use uavdiag::training::flights::{self, SimBatch};
@@ -16,6 +16,7 @@ fn dataset(seeds: std::ops::Range<u64>, fault_seed: u64) -> Dataset {
             duration_s: 90.0,
             profiles: vec![Profile::Manual, Profile::Mission, Profile::Mixed],
             rate_hz: 10.0,
+            domain: SimDomain::Nominal,
         },
         false,
     )

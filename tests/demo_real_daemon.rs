@@ -13,7 +13,7 @@ use std::path::Path;
 use common::tempdir::TempDir;
 use uavdiag::cli::demo::{prepare, run_prepared, DemoArgs};
 use uavdiag::model::{ModelConfig, Provenance, TemporalPadding};
-use uavdiag::sim::Profile;
+use uavdiag::sim::{Profile, SimDomain};
 use uavdiag::training::dataset::{Dataset, DatasetConfig};
 use uavdiag::training::flights::{simulate_batch, SimBatch};
 use uavdiag::training::train::{self, TrainConfig};
@@ -28,6 +28,7 @@ fn train_tiny_model(path: &Path) {
             duration_s: 60.0,
             profiles: vec![Profile::Mixed],
             rate_hz: 10.0,
+            domain: SimDomain::Nominal,
         },
         false,
     )

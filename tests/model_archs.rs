@@ -15,7 +15,7 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use uavdiag::model::arch::{Arch, ArchSizes, ArchSpec};
 use uavdiag::model::classifier::{Classifier, WindowClassifier};
 use uavdiag::model::{weights, Diagnoser, Engine, ModelConfig, ModelError, Provenance};
-use uavdiag::sim::Profile;
+use uavdiag::sim::{Profile, SimDomain};
 use uavdiag::training::dataset::{Dataset, DatasetConfig, Example};
 use uavdiag::training::flights::{self, SimBatch};
 use uavdiag::training::train::{self, TrainConfig};
@@ -31,6 +31,7 @@ fn data() -> &'static (Dataset, Vec<Example>) {
                 duration_s: 30.0,
                 profiles: vec![Profile::Manual, Profile::Mission],
                 rate_hz: 10.0,
+                domain: SimDomain::Nominal,
             },
             false,
         )

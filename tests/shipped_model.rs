@@ -12,7 +12,7 @@ use std::path::Path;
 
 use uavdiag::logs::import::ImportConfig;
 use uavdiag::model::{Diagnoser, TemporalPadding};
-use uavdiag::sim::Profile;
+use uavdiag::sim::{Profile, SimDomain};
 use uavdiag::training::dataset::{Dataset, DatasetConfig};
 use uavdiag::training::flights::{self, SimBatch};
 use uavdiag::training::metrics::Confusion;
@@ -70,6 +70,7 @@ fn on_fresh_flights(d: &Diagnoser) -> Confusion {
             duration_s: 120.0,
             profiles: vec![Profile::Manual, Profile::Mission, Profile::Mixed],
             rate_hz: 10.0,
+            domain: SimDomain::Nominal,
         },
         false,
     )

@@ -3,7 +3,7 @@
 //! that was never trained on.
 
 use uavdiag::model::{Diagnoser, ModelConfig, Provenance, TemporalPadding};
-use uavdiag::sim::Profile;
+use uavdiag::sim::{Profile, SimDomain};
 use uavdiag::training::dataset::{self, Dataset, DatasetConfig};
 use uavdiag::training::flights::{self, SimBatch};
 use uavdiag::training::train::{self, TrainConfig};
@@ -15,6 +15,7 @@ fn flights(seeds: std::ops::Range<u64>) -> Vec<uavdiag::series::FlightSeries> {
             duration_s: 30.0,
             profiles: vec![Profile::Manual, Profile::Mission],
             rate_hz: 10.0,
+            domain: SimDomain::Nominal,
         },
         false,
     )
@@ -301,6 +302,7 @@ fn fresh_flights_every_epoch_train_fold_and_calibrate() {
         duration_s: 30.0,
         profiles: vec![Profile::Manual, Profile::Mission],
         rate_hz: 10.0,
+        domain: SimDomain::Nominal,
         dataset: DatasetConfig {
             stride: 40,
             healthy_stride: 40,
@@ -453,6 +455,7 @@ fn train_logs_join_every_epoch_and_never_validation() {
             duration_s: 30.0,
             profiles: vec![Profile::Manual, Profile::Mission, Profile::Mixed],
             rate_hz: 10.0,
+            domain: SimDomain::Nominal,
         },
         false,
     )

@@ -8,7 +8,7 @@ use clap::Args;
 
 use crate::cli::inspect::ImportArgs;
 use crate::series::FlightSeries;
-use crate::sim::Profile;
+use crate::sim::{Profile, SimDomain};
 use crate::training::dataset::{DatasetConfig, Protocol};
 use crate::training::flights::{self, SimBatch};
 
@@ -27,6 +27,12 @@ pub struct FlightSource {
     /// Profiles flown in turn.
     #[arg(long, value_delimiter = ',', default_value = "manual,mission,mixed")]
     pub profiles: Vec<String>,
+    /// Sensor range of the simulated flights: `nominal` (the simulator's
+    /// own) or `fitted` (noise and vibration widened to cover the real logs
+    /// measured by `inspect --stats`) or `mixed` (each flight one or the
+    /// other); src/sim/domain.rs.
+    #[arg(long, default_value_t = SimDomain::Nominal)]
+    pub sim_domain: SimDomain,
     /// Real logs (.tlog, .bin, .log) to use as more healthy flights.
     #[arg(long = "log")]
     pub logs: Vec<PathBuf>,
@@ -67,6 +73,7 @@ impl FlightSource {
                 duration_s: self.duration,
                 profiles,
                 rate_hz: self.rate(),
+                domain: self.sim_domain,
             };
             out.extend(flights::simulate_batch(&batch, progress)?);
         }

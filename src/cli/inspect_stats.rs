@@ -8,7 +8,7 @@ use anyhow::Result;
 use serde::Serialize;
 
 use crate::series::FlightSeries;
-use crate::sim::Profile;
+use crate::sim::{Profile, SimDomain};
 use crate::training::flight_stats::{
     flight_stats, outside, stats_range, FlightStats, StatsRange, FIGURES,
 };
@@ -28,6 +28,9 @@ pub struct SimRangeArgs {
     /// With --stats: their duration in seconds.
     #[arg(long, default_value_t = 120.0)]
     pub sim_duration: f64,
+    /// With --stats: their sensor range (`nominal`, `fitted` or `mixed`).
+    #[arg(long, default_value_t = SimDomain::Nominal)]
+    pub sim_domain: SimDomain,
 }
 
 /// A log's figures and the simulator's range.
@@ -37,6 +40,7 @@ pub struct LogStats {
     pub sim: StatsRange,
     pub sim_seeds: [u64; 2],
     pub sim_duration_s: f64,
+    pub sim_domain: SimDomain,
     /// "variable: figure above|below (…), …", one per variable with a
     /// figure outside the range.
     pub outside: Vec<String>,
@@ -57,6 +61,7 @@ pub fn log_stats(
         duration_s: args.sim_duration,
         profiles: vec![Profile::Manual, Profile::Mission, Profile::Mixed],
         rate_hz: series.rate_hz,
+        domain: args.sim_domain,
     };
     let sim_flights: Vec<FlightStats> = simulate_batch(&batch, false)?
         .iter()
@@ -88,6 +93,7 @@ pub fn log_stats(
         sim,
         sim_seeds: [batch.seeds.start, batch.seeds.end - 1],
         sim_duration_s: args.sim_duration,
+        sim_domain: args.sim_domain,
         outside: out,
     })
 }
@@ -97,8 +103,8 @@ pub fn render(s: &LogStats) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "stats:    {} of {} ticks valid (armed, no gap) at {} Hz; [range] over {} simulated flights (seeds {}..={}; manual, mission, mixed; {} s)",
-        s.log.valid_ticks, s.log.ticks, s.log.rate_hz, s.sim.flights, s.sim_seeds[0], s.sim_seeds[1], s.sim_duration_s
+        "stats:    {} of {} ticks valid (armed, no gap) at {} Hz; [range] over {} simulated flights (seeds {}..={}; manual, mission, mixed; {} s; {} sensors)",
+        s.log.valid_ticks, s.log.ticks, s.log.rate_hz, s.sim.flights, s.sim_seeds[0], s.sim_seeds[1], s.sim_duration_s, s.sim_domain
     );
     let _ = writeln!(
         o,
@@ -173,12 +179,14 @@ mod tests {
             sim_flights: 3,
             sim_seed: 40,
             sim_duration: 40.0,
+            sim_domain: SimDomain::Nominal,
         };
         let batch = SimBatch {
             seeds: 41..42,
             duration_s: 40.0,
             profiles: vec![Profile::Mission],
             rate_hz: 10.0,
+            domain: SimDomain::Nominal,
         };
         // Seed 41 is the second flight of the range (Mission): its figures
         // lie within it by construction.

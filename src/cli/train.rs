@@ -13,6 +13,7 @@ use crate::model::arch::{Arch, ArchSpec};
 use crate::model::classifier::{Classifier, WindowClassifier};
 use crate::model::{self, ModelConfig, Provenance, TemporalPadding};
 use crate::series::FlightSeries;
+use crate::sim::SimDomain;
 use crate::training::baseline::cpu_time;
 use crate::training::dataset::{self, Dataset, Example};
 use crate::training::epoch_data::EpochData;
@@ -123,6 +124,11 @@ pub struct TrainArgs {
     /// evaluate on.
     #[arg(long, default_value_t = 1_000_000)]
     pub epoch_seed: u64,
+    /// Sensor range of the per-epoch flights (`nominal`, `fitted` or `mixed`), apart
+    /// from the fixed flights' `--sim-domain`: train on fitted sensors while
+    /// validating on the nominal ones.
+    #[arg(long, default_value_t = SimDomain::Nominal)]
+    pub epoch_domain: SimDomain,
     /// Healthy windows kept per window of the rarest fault class, with
     /// --epoch-flights (the fault classes are balanced to the rarest).
     #[arg(long, default_value_t = 1.5)]
@@ -293,6 +299,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         duration_s: args.source.duration,
         profiles: args.source.profiles()?,
         rate_hz: args.source.rate(),
+        domain: args.epoch_domain,
         dataset: ds_cfg.clone(),
         healthy_ratio: args.healthy_ratio,
     };

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::airframe::Airframe;
+use super::domain::SimDomain;
 use super::mavlink_out::StreamRates;
 use super::wind::WindConfig;
 use super::SimError;
@@ -69,6 +70,8 @@ pub struct SimConfig {
     /// Vehicle clock (s since boot) at the start; `None`: 5–60 s from the seed
     /// (logs rarely start at boot).
     pub boot_offset_s: Option<f64>,
+    /// The sensors' range: the simulator's own, or fitted to real logs.
+    pub domain: SimDomain,
 }
 
 impl Default for SimConfig {
@@ -85,6 +88,7 @@ impl Default for SimConfig {
             physics_hz: 400.0,
             truth_every: 4,
             boot_offset_s: None,
+            domain: SimDomain::Nominal,
         }
     }
 }

@@ -20,6 +20,7 @@ pub mod airframe;
 pub mod attitude_control;
 pub mod config;
 pub mod controller;
+pub mod domain;
 pub mod dynamics;
 pub mod error;
 pub mod estimator;
@@ -41,6 +42,7 @@ pub mod wind;
 
 pub use airframe::Airframe;
 pub use config::{AirframeSpec, Profile, SimConfig};
+pub use domain::SimDomain;
 pub use error::SimError;
 pub use flight_mode::FlightMode;
 pub use mavlink_out::StreamRates;

@@ -9,6 +9,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 
 use super::airframe::Airframe;
+use super::domain::NoiseScale;
 use super::dynamics::RigidBody;
 use super::motors::Motors;
 
@@ -32,6 +33,9 @@ pub struct Imu {
     accel_noise: f64,
     gyro_bias_walk: f64,
     accel_bias_walk: f64,
+    /// Extra factor on the accelerometer's z vibration and noise (1: the
+    /// airframe's own; more for a soft-mounted or loose flight controller).
+    accel_z: f64,
     /// Offsets left after the boot calibration, wandering with temperature.
     pub gyro_bias: Vector3<f64>,
     pub accel_bias: Vector3<f64>,
@@ -51,10 +55,19 @@ impl Imu {
             accel_noise: rng.random_range(0.02..0.06),
             gyro_bias_walk: rng.random_range(5e-5..2e-4),
             accel_bias_walk: rng.random_range(5e-4..2e-3),
+            accel_z: 1.0,
             gyro_bias,
             accel_bias,
             rng,
         }
+    }
+
+    /// Multiply the white noise (the domain's factors; vibration lives in
+    /// the airframe).
+    pub fn scale_noise(&mut self, scale: NoiseScale) {
+        self.gyro_noise *= scale.gyro;
+        self.accel_noise *= scale.accel;
+        self.accel_z *= scale.accel_z;
     }
 
     /// Random-walk the biases over `dt`, kept within a calibrated IMU's range.
@@ -86,10 +99,12 @@ impl Imu {
         bias_corrected: bool,
         rng: &mut StdRng,
     ) -> ImuSample {
-        let (vg, va) = vibration(af, motors, dt_since_step);
+        let (vg, mut va) = vibration(af, motors, dt_since_step);
         let mut noise = |s: f64| Vector3::from_fn(|_, _| s * rng.sample::<f64, _>(StandardNormal));
         let gn = noise(self.gyro_noise);
-        let an = noise(self.accel_noise);
+        let mut an = noise(self.accel_noise);
+        va.z *= self.accel_z;
+        an.z *= self.accel_z;
         let mn = noise(0.002);
         let (gb, ab) = if bias_corrected {
             (Vector3::zeros(), Vector3::zeros())

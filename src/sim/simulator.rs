@@ -108,10 +108,16 @@ impl Simulator {
     pub fn new(cfg: SimConfig) -> Result<Simulator, SimError> {
         cfg.validate()?;
         let seed = cfg.seed;
-        let airframe = match &cfg.airframe {
+        let mut airframe = match &cfg.airframe {
             AirframeSpec::Random => Airframe::random(&mut sub_rng(seed, 1)),
             AirframeSpec::Given(a) => (**a).clone(),
         };
+        // Stream 10 is the domain's alone: a nominal flight draws nothing.
+        let noise = cfg.domain.noise_scale(&mut sub_rng(seed, 10));
+        airframe.vibration_gyro *= noise.gyro;
+        airframe.vibration_accel *= noise.accel;
+        let mut imu = Imu::new(sub_rng(seed, 3));
+        imu.scale_noise(noise);
         let mut misc = sub_rng(seed, 7);
         let boot_offset_s = cfg
             .boot_offset_s
@@ -152,7 +158,7 @@ impl Simulator {
         let dt = 1.0 / cfg.physics_hz;
         Ok(Simulator {
             wind: Wind::new(cfg.wind.clone(), sub_rng(seed, 2)),
-            imu: Imu::new(sub_rng(seed, 3)),
+            imu,
             feedback_rng: sub_rng(seed, 8),
             telemetry_rng: sub_rng(seed, 9),
             estimator: AttitudeEstimator::new(sub_rng(seed, 4)),

@@ -14,7 +14,7 @@ use rand::SeedableRng;
 
 use crate::classes::{FaultClass, N_CLASSES};
 use crate::series::FlightSeries;
-use crate::sim::Profile;
+use crate::sim::{Profile, SimDomain};
 use crate::training::dataset::{Dataset, DatasetConfig, Example};
 use crate::training::flights::{self, SimBatch};
 
@@ -29,6 +29,8 @@ pub struct EpochData {
     pub duration_s: f64,
     pub profiles: Vec<Profile>,
     pub rate_hz: f64,
+    /// The simulated flights' sensor range.
+    pub domain: SimDomain,
     /// How windows are cut and faults placed; the fault seed is replaced
     /// per epoch.
     pub dataset: DatasetConfig,
@@ -56,6 +58,7 @@ impl EpochData {
                 duration_s: self.duration_s,
                 profiles: self.profiles.clone(),
                 rate_hz: self.rate_hz,
+                domain: self.domain,
             };
             flights.extend(flights::simulate_batch(&batch, false)?);
         }
@@ -112,6 +115,7 @@ mod tests {
             duration_s: 40.0,
             profiles: vec![Profile::Manual, Profile::Mission],
             rate_hz: 10.0,
+            domain: SimDomain::Nominal,
             dataset: DatasetConfig {
                 stride: 25,
                 healthy_stride: 25,
@@ -166,6 +170,7 @@ mod tests {
                 duration_s: 40.0,
                 profiles: vec![Profile::Manual],
                 rate_hz: 10.0,
+                domain: SimDomain::Nominal,
             },
             false,
         )

@@ -8,7 +8,7 @@ use mavlink::MavHeader;
 
 use crate::logs::import::{self, ImportConfig};
 use crate::series::FlightSeries;
-use crate::sim::{self, Profile, SimConfig};
+use crate::sim::{self, Profile, SimConfig, SimDomain};
 
 /// How a batch of simulated flights is drawn.
 #[derive(Debug, Clone)]
@@ -19,6 +19,8 @@ pub struct SimBatch {
     /// Profiles, used in turn.
     pub profiles: Vec<Profile>,
     pub rate_hz: f64,
+    /// The sensors' range (nominal, or fitted to real logs).
+    pub domain: SimDomain,
 }
 
 /// Fly one simulated flight and turn its MAVLink into the 16-variable series.
@@ -65,6 +67,7 @@ pub fn simulate_batch(batch: &SimBatch, progress: bool) -> Result<Vec<FlightSeri
             // Half the flights start on the ground: the daemon sees take-offs too.
             takeoff: seed % 2 == 0,
             landing: false,
+            domain: batch.domain,
             ..SimConfig::default()
         };
         out.push(simulate(cfg, &import_cfg)?);
