@@ -48,6 +48,8 @@ use common::daemon::{bad_crc_frame, header, undecodable_frame};
 use common::e2e::{ap_header, decode_all, encode, text_of, TempDir};
 use common::net::free_udp_port;
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavSeverity, ATTITUDE_DATA};
+use mavlink::error::MessageReadError;
+use mavlink::MavlinkReader;
 use uavdiag::classes::FaultClass;
 use uavdiag::daemon::status_client;
 use uavdiag::diagnosis::status::StatusReport;
@@ -93,8 +95,9 @@ struct Figures {
     bad_crc: u64,
     undecodable: u64,
     garbage: u64,
-    /// Valid frames that junk datagrams happen to hold (a start byte, a
-    /// known id, a CRC that matches by chance), as the test's decoder reads them.
+    /// Foreign frames that junk datagrams happen to hold (a start byte, a
+    /// known id, a CRC that matches by chance), read by the crate's reader
+    /// datagram by datagram, as the daemon reads UDP.
     garbage_frames: u64,
     foreign: u64,
     nan: u64,
@@ -145,7 +148,7 @@ impl Figures {
             ),
         );
         row(
-            "junk datagrams that hold a valid frame",
+            "foreign frames junk datagrams held",
             self.garbage_frames.to_string(),
         );
         row("messages heard from the daemon", self.heard.to_string());
@@ -335,6 +338,24 @@ impl XorShift {
     }
 }
 
+/// Frames the crate's reader finds in one datagram with neither the
+/// autopilot's ids nor the daemon's (its default component 191): what the
+/// daemon counts as foreign. A CRC-valid frame that does not parse is
+/// skipped, as the daemon skips it.
+fn foreign_frames(bytes: &[u8]) -> u64 {
+    let ap = ap_header(0);
+    let ours = [(ap.system_id, ap.component_id), (ap.system_id, 191)];
+    let mut r = MavlinkReader::new(bytes);
+    let mut n = 0;
+    loop {
+        match r.read_any_message::<MavMessage>() {
+            Ok((h, _)) if !ours.contains(&(h.system_id, h.component_id)) => n += 1,
+            Ok(_) | Err(MessageReadError::Parse(_)) => {}
+            Err(MessageReadError::Io(_)) => return n,
+        }
+    }
+}
+
 fn body(t: &str) -> &str {
     t.strip_prefix("uavdiag: ").unwrap_or(t)
 }
@@ -432,10 +453,13 @@ fn soak(plan: &Plan) -> Figures {
 
     let mut fig = Figures::default();
     let mut seq: u8 = 0;
+    let send = |bytes: &[u8]| {
+        let _ = sock.send_to(bytes, daemon_addr);
+    };
     let send_ap = |msg: &MavMessage, seq: &mut u8| {
         let f = encode(ap_header(*seq), msg);
         *seq = seq.wrapping_add(1);
-        let _ = sock.send_to(&f, daemon_addr);
+        send(&f);
     };
 
     // Until the daemon answers (its socket is bound): a HEARTBEAT every 100 ms.
@@ -527,9 +551,6 @@ fn soak(plan: &Plan) -> Figures {
                     fig.good += 1;
                     fig.nan += 1;
                 }
-                let send = |bytes: &[u8]| {
-                    let _ = sock.send_to(bytes, daemon_addr);
-                };
                 match i % 4 {
                     0 => {
                         // Damaged in transit: its sequence number is lost.
@@ -546,11 +567,9 @@ fn soak(plan: &Plan) -> Figures {
                         // A burst of junk datagrams.
                         for _ in 0..8 {
                             let junk = rng.garbage();
-                            // Random bytes can hold a whole valid frame, which
-                            // is a frame to the daemon too. (The 12 h run's
-                            // one foreign message too many is not explained
-                            // by this: its junk held none by this decoder.)
-                            fig.garbage_frames += decode_all(&junk).len() as u64;
+                            // Random bytes can hold a valid frame, which is a
+                            // frame to the daemon too (2 in the 24 h run).
+                            fig.garbage_frames += foreign_frames(&junk);
                             send(&junk);
                             fig.garbage += 1;
                         }
@@ -744,14 +763,17 @@ fn soak(plan: &Plan) -> Figures {
         "{}",
         status.render()
     );
+    // Foreign: the foreign frames sent, any the junk held by chance, and the
+    // status request; fewer only if the kernel dropped datagrams.
+    let foreign = fig.foreign + fig.garbage_frames + fig.status_requests;
     assert!(
-        n("st_foreign") >= fig.foreign
-            && n("st_foreign")
-                <= fig.foreign + fig.status_requests + fig.kernel_drops + fig.garbage_frames,
-        "foreign {} for {} sent ({} junk datagrams held a valid frame)",
+        (foreign.saturating_sub(fig.kernel_drops)..=foreign).contains(&n("st_foreign")),
+        "foreign {} for {} sent, {} formed by junk, {} status request(s), {} kernel drops",
         n("st_foreign"),
         fig.foreign,
-        fig.garbage_frames
+        fig.garbage_frames,
+        fig.status_requests,
+        fig.kernel_drops
     );
     assert!(
         n("st_infer") > 0 && n("st_inf_err") == 0,

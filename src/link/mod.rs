@@ -28,13 +28,14 @@ use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageWriteError;
-use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavHeader, Message};
+use mavlink::{MAVLinkMessageRaw, MavHeader, Message};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 
 pub mod backoff;
 pub mod config;
 pub mod counters;
+pub mod datagram;
 pub mod endpoint;
 pub mod identity;
 pub mod sequence_gaps;

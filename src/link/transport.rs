@@ -10,21 +10,67 @@
 //!   for the peer's ACK, up to its delayed-ACK time (40 ms on Linux) or its
 //!   next packet (measured by `benches/daemon_latency.rs`: about half the
 //!   autopilot's message interval on loopback).
-//! - `udpout` and `serial` are opened by the crate.
+//! - UDP (`udpin`, `udpout`) is read one datagram at a time
+//!   ([`DatagramConnection`]), not as the crate's byte stream.
+//! - `serial` is opened by the crate.
 
 use std::io;
 use std::net::SocketAddr;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::error::{MessageReadError, MessageWriteError};
 use mavlink::{
-    AsyncConnectable, AsyncMavConnection, MavlinkVersion, TcpConfig, UdpConfig, UdpMode,
+    AsyncConnectable, AsyncMavConnection, MAVLinkMessageRaw, MavHeader, MavlinkVersion, TcpConfig,
 };
 use tokio::net::{TcpListener, TcpStream};
 
+use super::datagram::DatagramConnection;
 use super::endpoint::Endpoint;
 
-/// The crate's async connection with our dialect.
-pub type Connection = mavlink::AsyncConnection<MavMessage>;
+/// An open link: a byte stream (TCP, serial: the crate's connection) or
+/// UDP datagrams.
+pub enum Connection {
+    Stream(mavlink::AsyncConnection<MavMessage>),
+    Datagram(DatagramConnection),
+}
+
+impl Connection {
+    /// The next CRC-valid frame.
+    pub async fn recv_raw(&self) -> Result<MAVLinkMessageRaw, MessageReadError> {
+        match self {
+            Connection::Stream(c) => c.recv_raw().await,
+            Connection::Datagram(c) => c.recv_raw().await,
+        }
+    }
+
+    /// The next frame, parsed, without retrying an error.
+    pub async fn try_recv(&self) -> Result<(MavHeader, MavMessage), MessageReadError> {
+        match self {
+            Connection::Stream(c) => c.try_recv().await,
+            Connection::Datagram(c) => c.try_recv().await,
+        }
+    }
+
+    /// Sends `msg` under `header` with the connection's next sequence number.
+    pub async fn send(
+        &self,
+        header: &MavHeader,
+        msg: &MavMessage,
+    ) -> Result<usize, MessageWriteError> {
+        match self {
+            Connection::Stream(c) => c.send(header, msg).await,
+            Connection::Datagram(c) => c.send(header, msg).await,
+        }
+    }
+
+    /// Sends a frame as it is.
+    pub async fn send_raw(&self, raw: &MAVLinkMessageRaw) -> Result<usize, MessageWriteError> {
+        match self {
+            Connection::Stream(c) => c.send_raw(raw).await,
+            Connection::Datagram(c) => c.send_raw(raw).await,
+        }
+    }
+}
 
 /// A socket bound once for a listening endpoint.
 #[derive(Debug)]
@@ -89,28 +135,33 @@ impl Transport {
     /// socket, or dials. MAVLink 2 goes out; 1 is still heard.
     pub async fn open(&mut self) -> io::Result<Connection> {
         let mut conn = match &self.endpoint {
+            Endpoint::UdpIn(_) => {
+                self.bind().await?;
+                let Some(Bound::Udp(socket)) = &self.bound else {
+                    return Err(io::Error::other("udpin: no socket bound"));
+                };
+                return Ok(Connection::Datagram(DatagramConnection::udpin(
+                    socket.try_clone()?,
+                )?));
+            }
+            Endpoint::UdpOut(addr) => {
+                return Ok(Connection::Datagram(
+                    DatagramConnection::udpout(addr).await?,
+                ));
+            }
             Endpoint::TcpIn(_) | Endpoint::TcpOut(_) => {
                 let stream = self.tcp_stream().await?;
                 TcpConfig::from_stream(stream.into_std()?)?
                     .connect_async::<MavMessage>()
                     .await?
             }
-            Endpoint::UdpIn(_) => {
-                self.bind().await?;
-                let Some(Bound::Udp(socket)) = &self.bound else {
-                    return Err(io::Error::other("udpin: no socket bound"));
-                };
-                UdpConfig::from_socket(socket.try_clone()?, UdpMode::Udpin)?
-                    .connect_async::<MavMessage>()
-                    .await?
-            }
-            Endpoint::UdpOut(_) | Endpoint::Serial { .. } => {
+            Endpoint::Serial { .. } => {
                 mavlink::connect_async::<MavMessage>(&self.endpoint.to_string()).await?
             }
         };
         conn.set_protocol_version(MavlinkVersion::V2);
         conn.set_allow_recv_any_version(true);
-        Ok(conn)
+        Ok(Connection::Stream(conn))
     }
 
     /// The next TCP stream, with Nagle off: accepted on the listener bound

@@ -20,9 +20,7 @@ use std::time::Duration;
 use anyhow::Context;
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageWriteError;
-use mavlink::{
-    AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV1MessageRaw, MAVLinkV2MessageRaw, MavHeader,
-};
+use mavlink::{MAVLinkMessageRaw, MAVLinkV1MessageRaw, MAVLinkV2MessageRaw, MavHeader};
 use tokio::sync::mpsc;
 use tracing::warn;
 
