@@ -25,6 +25,8 @@ run() { # name, eval args...
 
 # The detector issue's headline set: 24 new seeds, the three trained profiles.
 run heldout-24 --flights 24 --seed 10000 --duration 120 --profiles manual,mission,mixed --fault-seed 10000
+# The same seeds with the IMU noise fitted to the real logs (src/sim/domain.rs).
+run heldout-24-fitted --flights 24 --seed 10000 --duration 120 --profiles manual,mission,mixed --fault-seed 10000 --sim-domain fitted
 
 run heldout-seeds --flights 12 --seed 10000 --duration 120 --profiles manual,mission,mixed --fault-seed 10000
 # The same seeds with 40 faulted copies per flight (480 faults): enough per

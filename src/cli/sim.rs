@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::sim::{fly, Outcome, Profile, SimConfig};
+use crate::sim::{fly, Outcome, Profile, SimConfig, SimDomain};
 
 #[derive(Debug, clap::Args)]
 pub struct SimArgs {
@@ -26,6 +26,9 @@ pub struct SimArgs {
     /// Fly to the end instead of landing.
     #[arg(long)]
     pub no_landing: bool,
+    /// Sensor range: nominal, fitted (IMU noise of the real logs) or mixed.
+    #[arg(long, default_value_t = SimDomain::Nominal)]
+    pub domain: SimDomain,
     /// Write the messages to this .tlog.
     #[arg(long, conflicts_with = "to")]
     pub tlog: Option<PathBuf>,
@@ -62,6 +65,7 @@ pub fn run_cli(args: SimArgs) -> anyhow::Result<()> {
         takeoff: !args.no_takeoff,
         landing: !args.no_landing,
         truth_every: 0,
+        domain: args.domain,
         ..Default::default()
     };
     if args.live.to.is_some() {
