@@ -29,3 +29,7 @@ pub mod vehicle;
 
 // The subcommands.
 pub mod cli;
+
+/// Fuzz targets: every parser of untrusted bytes (logs, link, model file,
+/// config) as one `fn(&[u8])` that must never panic; driven by `fuzz/`.
+pub mod fuzzing;

@@ -28,8 +28,9 @@ const LAYERS: &[&[&str]] = &[
     &["diagnosis"],
     // The two users of the pipeline: the daemon and training.
     &["daemon", "training"],
-    // Vehicles without hardware (they talk to a daemon).
-    &["vehicle"],
+    // Vehicles without hardware (they talk to a daemon); the fuzz targets
+    // (they drive the daemon's parsers).
+    &["vehicle", "fuzzing"],
     // The subcommands, and the binary that dispatches them.
     &["cli"],
     &["main"],

@@ -238,6 +238,37 @@ pub fn scan_file(
     scanned.map_err(io_err)
 }
 
+/// Like [`scan_file`], over a log already in memory whose format is known
+/// (a fuzzer's input, a test's bytes): the same readers and import, no file.
+pub fn scan_bytes(
+    bytes: &[u8],
+    format: LogFormat,
+    source: &str,
+    cfg: &ImportConfig,
+) -> Result<(FlightSeries, ImportReport), ImportError> {
+    cfg.resample.validate()?;
+    let source = source.to_string();
+    let scanned = match format {
+        LogFormat::Tlog => scan_tlog(TlogReader::new(bytes), source.clone(), cfg),
+        LogFormat::DataflashBin => {
+            scan_dataflash(DataflashReader::new(bytes), source.clone(), format, cfg)
+        }
+        LogFormat::DataflashText => {
+            scan_dataflash(DataflashTextReader::new(bytes), source.clone(), format, cfg)
+        }
+        LogFormat::Messages => {
+            return Err(ImportError::UnknownFormat {
+                path: source,
+                start: "in-memory messages are imported by series_from_messages".into(),
+            })
+        }
+    };
+    scanned.map_err(|e| ImportError::Io {
+        path: source,
+        source: e,
+    })
+}
+
 /// MAVLink messages (the simulator's, or any) → series, through the same
 /// pipeline as the daemon.
 pub fn series_from_messages<I>(
