@@ -118,7 +118,11 @@ fn nan_stream() -> Vec<(MavHeader, MavMessage)> {
 #[test]
 fn the_nan_stream_makes_valid_ticks_so_the_check_is_not_vacuous() {
     let (_, report) = series_from_messages(nan_stream(), &ImportConfig::default()).unwrap();
-    assert!(report.valid_ticks >= 10, "{} valid ticks", report.valid_ticks);
+    assert!(
+        report.valid_ticks >= 10,
+        "{} valid ticks",
+        report.valid_ticks
+    );
     assert!(report.resample.non_finite > 0 || !report.non_finite.is_empty());
 }
 
@@ -157,12 +161,7 @@ fn tlog_regressions_and_edges() {
 #[test]
 fn dataflash_binary_regressions_and_edges() {
     replay("dataflash_binary", fuzzing::dataflash_binary);
-    let fmt = uavdiag::logs::dataflash::encode_fmt(
-        130,
-        "ATT",
-        "QccC",
-        "TimeUS,Roll,Pitch,Yaw",
-    );
+    let fmt = uavdiag::logs::dataflash::encode_fmt(130, "ATT", "QccC", "TimeUS,Roll,Pitch,Yaw");
     let mut att = Vec::new();
     att.extend_from_slice(&1_000_000u64.to_le_bytes());
     att.extend_from_slice(&[0, 0, 0, 0, 0, 0]);
@@ -197,9 +196,12 @@ fn weights_regressions_and_edges() {
 #[test]
 fn config_regressions_and_edges() {
     replay("config", fuzzing::config);
-    let text = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/uavdiag.toml"))
-        .unwrap();
+    let text =
+        std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/uavdiag.toml")).unwrap();
     fuzzing::config(&text);
-    edges(fuzzing::config, &[b"[link]\nurl = \"udpin:0.0.0.0:14550\"\n"]);
+    edges(
+        fuzzing::config,
+        &[b"[link]\nurl = \"udpin:0.0.0.0:14550\"\n"],
+    );
     fuzzing::config(&[0xff, 0xfe, b'[']);
 }

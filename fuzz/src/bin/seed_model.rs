@@ -7,7 +7,9 @@ use uavdiag::model::{a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn};
 use uavdiag::variables::N_VARS;
 
 fn main() {
-    let out = std::env::args().nth(1).expect("usage: seed_model OUT.safetensors");
+    let out = std::env::args()
+        .nth(1)
+        .expect("usage: seed_model OUT.safetensors");
     let cfg = ModelConfig {
         window: 4,
         diff_order: 1,
