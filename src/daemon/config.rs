@@ -73,6 +73,9 @@ fn invalid(key: &'static str, message: impl Into<String>) -> ConfigError {
     }
 }
 
+/// Longest wait between reconnection attempts, seconds.
+const MAX_RECONNECT_S: f64 = 3600.0;
+
 fn check_positive(key: &'static str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -136,6 +139,17 @@ impl Config {
         }
         check_positive("link.reconnect_min_s", l.reconnect_min_s)?;
         check_positive("link.reconnect_max_s", l.reconnect_max_s)?;
+        // A Duration holds up to ~5.8e11 years; values near that overflowed
+        // the backoff (found by fuzzing). An hour is already no retry at all.
+        if l.reconnect_max_s > MAX_RECONNECT_S {
+            return Err(invalid(
+                "link.reconnect_max_s",
+                format!(
+                    "{} is over {MAX_RECONNECT_S} s (an hour)",
+                    l.reconnect_max_s
+                ),
+            ));
+        }
         if l.reconnect_max_s < l.reconnect_min_s {
             return Err(invalid(
                 "link.reconnect_max_s",
@@ -215,10 +229,11 @@ impl Config {
         check_positive("decision.stale_timeout_s", d.stale_timeout_s)?;
 
         let r = &self.report;
-        if !(r.heartbeat_hz.is_finite() && r.heartbeat_hz > 0.0 && r.heartbeat_hz <= 10.0) {
+        // Its period becomes a Duration: a rate near 0 would overflow it.
+        if !(r.heartbeat_hz.is_finite() && (0.1..=10.0).contains(&r.heartbeat_hz)) {
             return Err(invalid(
                 "report.heartbeat_hz",
-                format!("{} is outside 0..10 (exclusive of 0)", r.heartbeat_hz),
+                format!("{} is outside 0.1..10", r.heartbeat_hz),
             ));
         }
         if !(r.named_value_hz.is_finite() && (0.0..=50.0).contains(&r.named_value_hz)) {
@@ -385,6 +400,10 @@ mod tests {
             err("[link]\nreconnect_min_s = 5.0\nreconnect_max_s = 1.0\n")
                 .starts_with("link.reconnect_max_s: 1 is below")
         );
+        // Found by fuzzing (fuzz/regressions/config/): the backoff overflowed.
+        assert!(err("[link]\nreconnect_max_s = 1e19\n")
+            .starts_with("link.reconnect_max_s: 10000000000000000000 is over 3600 s"));
+        assert!(err("[report]\nheartbeat_hz = 1e-300\n").starts_with("report.heartbeat_hz: 0.000"));
         assert!(err("[telemetry]\nrate_hz = 0.0\n").starts_with("telemetry.rate_hz: 0 is outside"));
         assert!(err("[telemetry]\nrequest_interval_ms = 200\n")
             .starts_with("telemetry.request_interval_ms: 200 must be 1..100"));

@@ -33,7 +33,8 @@ impl Backoff {
     /// The delay to wait now; the next one doubles, up to the maximum.
     pub fn next_delay(&mut self) -> Duration {
         let d = self.next;
-        self.next = (self.next * 2).min(self.max);
+        // Saturating: a maximum near Duration's limit must not overflow.
+        self.next = self.next.saturating_mul(2).min(self.max);
         d
     }
 
