@@ -195,6 +195,9 @@ pub struct ResampleStats {
     pub invalid_ticks: u64,
     /// Runs of ticks in which some group was silent longer than `max_gap_s`.
     pub gaps: u64,
+    /// Ticks whose finite readings overflowed to infinity once interpolated
+    /// or differentiated (a rate of 1e38 rad/s): marked invalid, zeroed.
+    pub overflow_ticks: u64,
 }
 
 fn by_group_name<S: serde::Serializer>(
@@ -390,8 +393,19 @@ impl Resampler {
         if !bracketed && self.prev.is_none_or(|(_, was)| was) {
             self.stats.gaps += 1;
         }
-        self.prev = Some((sample, bracketed));
-        let valid = bracketed && prev_bracketed;
+        // Finite readings near f32's limit can still overflow here (the rate
+        // difference): such a tick measures nothing. It is made finite (zeros)
+        // and invalid, and so is the next (its derivative would use this one):
+        // no infinity reaches a window.
+        let overflow = sample.iter().any(|v| !v.is_finite());
+        if overflow {
+            self.stats.overflow_ticks += 1;
+            for v in sample.iter_mut().filter(|v| !v.is_finite()) {
+                *v = 0.0;
+            }
+        }
+        self.prev = Some((sample, bracketed && !overflow));
+        let valid = bracketed && prev_bracketed && !overflow;
         self.stats.ticks += 1;
         if !valid {
             self.stats.invalid_ticks += 1;
@@ -751,5 +765,26 @@ mod tests {
         // Time goes on without a hole.
         let dt: Vec<f64> = ticks.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
         assert!(dt.iter().all(|d| (d - 0.1).abs() < 1e-9), "{dt:?}");
+    }
+
+    #[test]
+    fn a_rate_whose_derivative_overflows_f32_makes_invalid_finite_ticks() {
+        // Found by fuzzing (fuzz/regressions/dataflash_binary/): finite gyro
+        // readings of ±3e38 rad/s, whose backward difference is infinite.
+        let mut r = resampler();
+        let mut ticks = run(&mut r, (0..=5).flat_map(|i| all(i as f64 / 10.0, 1.0)));
+        for (i, x) in [(6, 3e38f32), (7, -3e38), (8, 1.0), (9, 1.0), (10, 1.0)] {
+            let t = f64::from(i) / 10.0;
+            let mut o = all(t, 1.0);
+            o[2] = obs(t, Reading::Gyro([x, 0.0, 0.0]));
+            ticks.extend(run(&mut r, o));
+        }
+        assert!(ticks.iter().all(|t| t.sample.iter().all(|v| v.is_finite())));
+        let valid: Vec<bool> = ticks.iter().map(|t| t.valid).collect();
+        // 0.6 overflows (1 → 3e38 at 10 Hz), 0.7 too, 0.8 from -3e38 to 1
+        // too; 0.9 follows an overflowing tick; 1.0 is measured again.
+        assert_eq!(valid[5..], [true, false, false, false, false, true]);
+        assert_eq!(r.stats().overflow_ticks, 3);
+        assert_eq!(r.stats().gaps, 0);
     }
 }
