@@ -1,6 +1,7 @@
 //! Which range of sensors a simulated flight draws from.
 //!
-//! `Nominal` is the simulator as the shipped model was trained on it.
+//! `Nominal` is the simulator's own range, the one the evaluation protocol
+//! flies; the shipped model trained on `Mixed` in its last stage.
 //! `Fitted` widens the IMU's noise and vibration to cover what
 //! `uavdiag inspect --stats` measured on the real logs in
 //! `shared/data/real` (README, "Is my vehicle like the simulator?"): the
@@ -12,7 +13,7 @@
 //! | step at 10 Hz | nominal | fitted | real logs | fitted factor on the nominal draw |
 //! |---|---|---|---|---|
 //! | roll rate (rad/s) | 0.010–0.048 | 0.012–0.218 | 0.028 (dronekit tlog) – 0.202 (Erle PXF 103) | gyro noise and vibration × log-uniform 1–10 |
-//! | pitch rate | 0.010–0.048 | 0.015–0.231 | 0.034 – 0.180 (Erle PXF 103) | the same |
+//! | pitch rate | 0.010–0.048 | 0.015–0.231 | 0.034 (dronekit tlog) – 0.180 (Erle PXF 103) | the same |
 //! | ax (m/s²) | 0.18–1.11 | 0.042–0.86 | 0.073 (Erle PXF 218) – 0.541 (log171) | accel noise and vibration × log-uniform 0.15–1.5 |
 //! | ay | 0.19–1.14 | 0.046–0.84 | 0.102 (Erle PXF 218) – 0.493 (Erle-Brain 22) | the same |
 //! | az | 0.26–1.60 | 0.061–2.73 | 0.130 (Erle PXF 218) – 1.348 (spark404) | the same, and z alone × log-uniform 1–3 (spark404's az step is 3.9× its ax's) |
@@ -21,7 +22,7 @@
 //! the nominal flight of the same seed (airframe, pilot, wind) with other
 //! sensors (and so slightly other control), and nominal seeds are
 //! unchanged. Not fitted yet: telemetry rates and jitter, attitude-estimate
-//! lag, accelerometer clipping, hover point.
+//! lag, accelerometer clipping, the spread of the angles and rates.
 
 use std::fmt;
 use std::str::FromStr;

@@ -62,8 +62,9 @@ impl Imu {
         }
     }
 
-    /// Multiply the white noise (the domain's factors; vibration lives in
-    /// the airframe).
+    /// Apply the domain's factors: on the white noise here (the airframe's
+    /// vibration amplitudes are scaled where the airframe is made), and on
+    /// the accelerometer's z, noise and vibration both.
     pub fn scale_noise(&mut self, scale: NoiseScale) {
         self.gyro_noise *= scale.gyro;
         self.accel_noise *= scale.accel;
