@@ -10,16 +10,20 @@
 //! whatever it leaves over is dropped with it: a bad datagram costs only
 //! itself.
 //!
-//! Semantics otherwise follow the crate's: `udpin` replies to the last
-//! sender and sends nothing before one has spoken (`Ok(0)`); `udpout`
-//! sends to its address and hears anyone; outgoing frames are MAVLink 2
-//! with our own sequence numbers; MAVLink 1 and 2 are both heard.
+//! Semantics otherwise follow the crate's, but for one thing: `udpin`
+//! replies to the sender of the last frame the link *accepted*
+//! ([`DatagramConnection::reply_to_last_sender`]), where the crate takes
+//! any datagram's sender, so that an unsigned or refused frame cannot
+//! divert the daemon's messages. `udpin` sends nothing before a peer has
+//! spoken (`Ok(0)`); `udpout` sends to its address and hears anyone;
+//! outgoing frames are MAVLink 2 with our own sequence numbers; MAVLink 1
+//! and 2 are both heard.
 
 use std::collections::VecDeque;
 use std::io;
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU8, Ordering};
-use std::sync::Mutex;
+use std::sync::{Mutex, MutexGuard};
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::{MessageReadError, MessageWriteError};
@@ -34,10 +38,12 @@ pub struct DatagramConnection {
     socket: UdpSocket,
     /// Where replies go: fixed for `udpout`, the last sender for `udpin`.
     peer: Mutex<Option<SocketAddr>>,
-    /// `udpin`: learn the peer from each datagram.
+    /// `udpin`: learn the peer from the frames the link accepts.
     learns_peer: bool,
-    /// Frames of the last datagram not handed out yet.
-    pending: Mutex<VecDeque<MAVLinkMessageRaw>>,
+    /// Frames of the last datagram not handed out yet, and its sender.
+    pending: Mutex<VecDeque<(MAVLinkMessageRaw, SocketAddr)>>,
+    /// The sender of the frame `recv_raw` returned last.
+    last_sender: Mutex<Option<SocketAddr>>,
     /// The receive buffer, held across the wait (hence tokio's mutex).
     buf: tokio::sync::Mutex<Vec<u8>>,
     sequence: AtomicU8,
@@ -74,6 +80,7 @@ impl DatagramConnection {
             peer: Mutex::new(peer),
             learns_peer,
             pending: Mutex::new(VecDeque::new()),
+            last_sender: Mutex::new(None),
             buf: tokio::sync::Mutex::new(vec![0; MAX_DATAGRAM]),
             sequence: AtomicU8::new(0),
         })
@@ -83,16 +90,15 @@ impl DatagramConnection {
     /// received yet or its frames are queued.
     pub async fn recv_raw(&self) -> Result<MAVLinkMessageRaw, MessageReadError> {
         loop {
-            if let Some(frame) = self.pending_frames().pop_front() {
+            if let Some((frame, from)) = self.pending_frames().pop_front() {
+                *lock(&self.last_sender) = Some(from);
                 return Ok(frame);
             }
             let mut buf = self.buf.lock().await;
             let (n, from) = self.socket.recv_from(&mut buf).await?;
-            if self.learns_peer {
-                *self.peer.lock().unwrap_or_else(|e| e.into_inner()) = Some(from);
-            }
             let frames = frames_of(&buf[..n]);
-            self.pending_frames().extend(frames);
+            self.pending_frames()
+                .extend(frames.into_iter().map(|f| (f, from)));
         }
     }
 
@@ -143,8 +149,18 @@ impl DatagramConnection {
         }
     }
 
+    /// `udpin`: replies go from now on to the sender of the frame last
+    /// received. `udpout` keeps its address.
+    pub fn reply_to_last_sender(&self) {
+        if self.learns_peer {
+            if let Some(from) = *lock(&self.last_sender) {
+                *lock(&self.peer) = Some(from);
+            }
+        }
+    }
+
     fn peer(&self) -> Option<SocketAddr> {
-        *self.peer.lock().unwrap_or_else(|e| e.into_inner())
+        *lock(&self.peer)
     }
 
     async fn send_to(&self, bytes: &[u8], peer: SocketAddr) -> Result<usize, MessageWriteError> {
@@ -155,9 +171,14 @@ impl DatagramConnection {
         Ok(n)
     }
 
-    fn pending_frames(&self) -> std::sync::MutexGuard<'_, VecDeque<MAVLinkMessageRaw>> {
-        self.pending.lock().unwrap_or_else(|e| e.into_inner())
+    fn pending_frames(&self) -> MutexGuard<'_, VecDeque<(MAVLinkMessageRaw, SocketAddr)>> {
+        lock(&self.pending)
     }
+}
+
+/// A lock that a panic elsewhere does not poison for good.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Every CRC-valid frame in one datagram, in order; a partial frame at its
@@ -246,6 +267,8 @@ mod tests {
         peer.set_read_timeout(Some(WAIT)).unwrap();
         peer.send_to(&frame(0, &hb), addr).unwrap();
         timeout(WAIT, conn.recv_raw()).await.unwrap().unwrap();
+        assert_eq!(conn.send(&ours, &hb).await.unwrap(), 0, "not accepted yet");
+        conn.reply_to_last_sender();
         for _ in 0..2 {
             assert!(conn.send(&ours, &hb).await.unwrap() > 0);
         }
@@ -259,6 +282,32 @@ mod tests {
             seqs.push(f[0].sequence());
         }
         assert_eq!(seqs, [0, 1], "our own sequence numbers");
+    }
+
+    #[tokio::test]
+    async fn a_frame_not_accepted_diverts_no_reply() {
+        let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let addr = sock.local_addr().unwrap();
+        let conn = DatagramConnection::udpin(sock).unwrap();
+        let (gcs, intruder) = (
+            std::net::UdpSocket::bind("127.0.0.1:0").unwrap(),
+            std::net::UdpSocket::bind("127.0.0.1:0").unwrap(),
+        );
+        gcs.set_read_timeout(Some(WAIT)).unwrap();
+        intruder
+            .set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        gcs.send_to(&attitude(1), addr).unwrap();
+        timeout(WAIT, conn.recv_raw()).await.unwrap().unwrap();
+        conn.reply_to_last_sender();
+        // The intruder's frame is read and, say, refused: not accepted.
+        intruder.send_to(&attitude(2), addr).unwrap();
+        timeout(WAIT, conn.recv_raw()).await.unwrap().unwrap();
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        assert!(conn.send(&MavHeader::default(), &hb).await.unwrap() > 0);
+        let mut buf = [0u8; 512];
+        assert!(gcs.recv(&mut buf).is_ok(), "the reply goes to the GCS");
+        assert!(intruder.recv(&mut buf).is_err(), "and not to the intruder");
     }
 
     #[tokio::test]

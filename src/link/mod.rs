@@ -52,7 +52,7 @@ pub use signing::{Refusal, Signing, SigningCounts, SigningError};
 pub use transport::Connection;
 
 use counters::{Counter, LinkCounters};
-use supervisor::{LinkSide, LinkTask, Settings};
+use supervisor::{LinkSide, LinkTask, Settings, Taken};
 use transport::Transport;
 
 /// Outgoing messages waiting for the link.
@@ -442,7 +442,7 @@ impl LinkSide for DaemonSide {
         Some(conn.send(&header, msg).await)
     }
 
-    async fn frame(&self, header: MavHeader, message: MavMessage, raw: MAVLinkMessageRaw) -> bool {
+    async fn frame(&self, header: MavHeader, message: MavMessage, raw: MAVLinkMessageRaw) -> Taken {
         let c = &self.shared.counters;
         if let Some(signing) = &self.shared.signing {
             // Before anything learns from the frame (its HEARTBEAT would make
@@ -479,10 +479,10 @@ impl LinkSide for DaemonSide {
                         };
                         // A full queue drops the event, never the link (the
                         // frame is counted all the same).
-                        return !matches!(
-                            self.events.try_send(ev),
-                            Err(mpsc::error::TrySendError::Closed(_))
-                        );
+                        return match self.events.try_send(ev) {
+                            Err(mpsc::error::TrySendError::Closed(_)) => Taken::Closed,
+                            _ => Taken::Ignored,
+                        };
                     }
                 }
             }
@@ -500,7 +500,8 @@ impl LinkSide for DaemonSide {
             Origin::Other => c.foreign_messages.inc(),
             Origin::Own => {
                 c.own_echoes.inc();
-                return true;
+                // Anyone can send our own frames back to us.
+                return Taken::Ignored;
             }
         }
         if learnt {
@@ -514,7 +515,7 @@ impl LinkSide for DaemonSide {
                 component_id: header.component_id,
             };
             if self.events.send(ev).await.is_err() {
-                return false;
+                return Taken::Closed;
             }
         }
         let ev = LinkEvent::Message {
@@ -522,7 +523,10 @@ impl LinkSide for DaemonSide {
             message: Box::new(message),
             origin,
         };
-        self.events.send(ev).await.is_ok()
+        match self.events.send(ev).await {
+            Ok(()) => Taken::Accepted,
+            Err(_) => Taken::Closed,
+        }
     }
 
     async fn connected(&self) -> bool {

@@ -22,6 +22,17 @@ use super::counters::{Counter, LinkCounters};
 use super::transport::{Connection, Transport};
 
 /// What one end of a link does with what goes out and what comes in.
+/// What a side did with a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Taken {
+    Accepted,
+    /// Refused (an unsigned command, say) or an echo of our own: its
+    /// sender does not become the `udpin` reply address.
+    Ignored,
+    /// Nobody takes frames any more.
+    Closed,
+}
+
 pub trait LinkSide: Send + Sync + 'static {
     /// What is queued to go out: a message, or a whole packet.
     type Out: Send + Sync + 'static;
@@ -37,14 +48,14 @@ pub trait LinkSide: Send + Sync + 'static {
         item: &Self::Out,
     ) -> impl Future<Output = Option<Result<usize, MessageWriteError>>> + Send;
 
-    /// A frame that decoded, with its bytes (for its signature); false when
-    /// nobody takes them any more (the link then ends).
+    /// A frame that decoded, with its bytes (for its signature): taken,
+    /// ignored, or nobody takes frames any more (the link then ends).
     fn frame(
         &self,
         header: MavHeader,
         message: MavMessage,
         raw: MAVLinkMessageRaw,
-    ) -> impl Future<Output = bool> + Send;
+    ) -> impl Future<Output = Taken> + Send;
 
     /// The transport is open (again); false ends the link.
     fn connected(&self) -> impl Future<Output = bool> + Send {
@@ -346,8 +357,10 @@ async fn read_loop<S: LinkSide>(
                 match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
                     Ok(message) => {
                         c.received.inc();
-                        if !side.frame(header, message, raw).await {
-                            return "closed".into();
+                        match side.frame(header, message, raw).await {
+                            Taken::Accepted => conn.reply_to_last_sender(),
+                            Taken::Ignored => {}
+                            Taken::Closed => return "closed".into(),
                         }
                     }
                     Err(e) => {

@@ -63,6 +63,15 @@ impl Connection {
         }
     }
 
+    /// `udpin`: the sender of the frame last received becomes the address
+    /// replies go to (the link calls this for the frames it accepts, so a
+    /// refused frame diverts nothing). Nothing to do on a stream.
+    pub fn reply_to_last_sender(&self) {
+        if let Connection::Datagram(c) = self {
+            c.reply_to_last_sender();
+        }
+    }
+
     /// Sends a frame as it is.
     pub async fn send_raw(&self, raw: &MAVLinkMessageRaw) -> Result<usize, MessageWriteError> {
         match self {

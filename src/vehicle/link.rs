@@ -27,7 +27,7 @@ use tracing::warn;
 use crate::link::backoff::Backoff;
 use crate::link::counters::LinkCounters;
 use crate::link::endpoint::Endpoint;
-use crate::link::supervisor::{self, LinkSide, LinkTask, Settings};
+use crate::link::supervisor::{self, LinkSide, LinkTask, Settings, Taken};
 use crate::link::transport::{Connection, Transport};
 
 /// Packets waiting to go out.
@@ -198,9 +198,12 @@ impl LinkSide for PacketSide {
         Some(conn.send_raw(&raw).await)
     }
 
-    async fn frame(&self, header: MavHeader, message: MavMessage, _: MAVLinkMessageRaw) -> bool {
+    async fn frame(&self, header: MavHeader, message: MavMessage, _: MAVLinkMessageRaw) -> Taken {
         // Like a stock ArduPilot without a key: signatures are not looked at.
-        self.incoming.send((header, message)).await.is_ok()
+        match self.incoming.send((header, message)).await {
+            Ok(()) => Taken::Accepted,
+            Err(_) => Taken::Closed,
+        }
     }
 }
 
