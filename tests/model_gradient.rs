@@ -5,10 +5,13 @@
 
 mod common;
 
-use candle_core::{Device, Tensor};
+use candle_core::{DType, Device, Tensor};
 use candle_nn::{loss::cross_entropy, VarMap};
 use common::model::new_network;
-use uavdiag::model::{ModelConfig, TemporalPadding};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use uavdiag::model::{a_hat, seeded_var_builder, ModelConfig, Stdgcn, TemporalPadding};
 
 fn check(cfg: &ModelConfig) {
     let dev = Device::Cpu;
@@ -88,13 +91,26 @@ fn every_parameter_gets_a_gradient_valid_padding_ablations() {
 /// The gradients are the right ones: central finite differences on the
 /// largest-gradient element of a few tensors, through the whole network
 /// (eval mode, so the loss is a fixed function of the parameters).
+/// Weights and input are seeded: with fresh random ones on every run, a
+/// perturbation of ±eps now and then crossed a ReLU kink and the finite
+/// difference missed the exact gradient by more than the tolerance
+/// (head.temporal: 6.73 against 6.38, once in CI's clean clone).
 #[test]
 fn gradients_match_finite_differences() {
     let dev = Device::Cpu;
     let cfg = ModelConfig::default();
     let vm = VarMap::new();
-    let model = new_network(&cfg, &vm);
-    let x = Tensor::randn(0f32, 1., (2, cfg.window, cfg.n_vars), &dev).unwrap();
+    let model = Stdgcn::new(
+        &cfg,
+        &a_hat(cfg.use_graph, &dev).unwrap(),
+        seeded_var_builder(&vm, 11, DType::F32, &dev),
+    )
+    .unwrap();
+    let mut rng = StdRng::seed_from_u64(12);
+    let values: Vec<f32> = (0..2 * cfg.window * cfg.n_vars)
+        .map(|_| StandardNormal.sample(&mut rng))
+        .collect();
+    let x = Tensor::from_vec(values, (2, cfg.window, cfg.n_vars), &dev).unwrap();
     let classes = Tensor::new(&[4u32, 2], &dev).unwrap();
     let nodes = Tensor::new(&[9u32, 13], &dev).unwrap();
     let loss = || {
