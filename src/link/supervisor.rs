@@ -21,7 +21,6 @@ use super::backoff::Backoff;
 use super::counters::{Counter, LinkCounters};
 use super::transport::{Connection, Transport};
 
-/// What one end of a link does with what goes out and what comes in.
 /// What a side did with a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Taken {
@@ -33,6 +32,7 @@ pub enum Taken {
     Closed,
 }
 
+/// What one end of a link does with what goes out and what comes in.
 pub trait LinkSide: Send + Sync + 'static {
     /// What is queued to go out: a message, or a whole packet.
     type Out: Send + Sync + 'static;
