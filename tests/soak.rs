@@ -41,11 +41,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
 use common::child::Reaped;
 use common::daemon::{bad_crc_frame, header, undecodable_frame};
 use common::e2e::{ap_header, decode_all, encode, text_of, TempDir};
+use common::model::new_network;
 use common::net::free_udp_port;
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavSeverity, ATTITUDE_DATA};
 use mavlink::error::MessageReadError;
@@ -53,7 +54,7 @@ use mavlink::MavlinkReader;
 use uavdiag::classes::FaultClass;
 use uavdiag::daemon::status_client;
 use uavdiag::diagnosis::status::StatusReport;
-use uavdiag::model::{a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn, TemporalPadding};
+use uavdiag::model::{save, ModelConfig, ModelMeta, Provenance, TemporalPadding};
 use uavdiag::sim::{fly, Profile, SimConfig, StreamRates};
 use uavdiag::variables::{Var, N_VARS};
 
@@ -191,12 +192,7 @@ fn write_c1_following_model(path: &Path) {
     };
     let dev = Device::Cpu;
     let vm = VarMap::new();
-    Stdgcn::new(
-        &cfg,
-        &a_hat(cfg.use_graph, &dev).unwrap(),
-        VarBuilder::from_varmap(&vm, DType::F32, &dev),
-    )
-    .unwrap();
+    new_network(&cfg, &vm);
     let n = cfg.n_vars;
     let c1 = Var::C1.index();
     {

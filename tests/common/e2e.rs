@@ -14,8 +14,8 @@ use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavMessage, MavResult, MavSeverity, MavState, COMMAND_ACK_DATA,
 };
@@ -30,7 +30,7 @@ use uavdiag::daemon::status_client;
 use uavdiag::diagnosis::status::StatusReport;
 use uavdiag::faults::{FaultSpec, FaultState};
 use uavdiag::logs::import::{series_from_messages, ImportConfig};
-use uavdiag::model::{a_hat, save, ModelConfig, ModelMeta, Provenance, Stdgcn};
+use uavdiag::model::{save, ModelConfig, ModelMeta, Provenance};
 use uavdiag::sim::SimFlight;
 use uavdiag::variables::{Var, N_VARS};
 
@@ -75,12 +75,7 @@ pub fn write_model(path: &Path, rate_hz: f64, class: Option<FaultClass>) {
 pub fn write_model_with(path: &Path, rate_hz: f64, class: Option<FaultClass>, cfg: ModelConfig) {
     let dev = Device::Cpu;
     let vm = VarMap::new();
-    Stdgcn::new(
-        &cfg,
-        &a_hat(cfg.use_graph, &dev).unwrap(),
-        VarBuilder::from_varmap(&vm, DType::F32, &dev),
-    )
-    .unwrap();
+    super::model::new_network(&cfg, &vm);
     if let Some(class) = class {
         let data = vm.data().lock().unwrap();
         let w = &data["head.fc2.weight"];
