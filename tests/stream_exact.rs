@@ -225,6 +225,40 @@ fn squashed_inputs_stream_exactly() {
     assert!(max_abs(&a, &b) > 1e-4, "{a:?} vs {b:?}");
 }
 
+/// The stuck and zero indicator channels: a flight where c2 dies (0) and
+/// roll and yaw freeze part-way, so both indicators fire and clear inside
+/// the windows compared; the runner's exact comparisons match the batch
+/// layer's (the indicator weights are random, so a runner that missed a
+/// firing would give other logits).
+#[test]
+fn stuck_zero_channels_stream_exactly() {
+    let cfg = valid(ModelConfig {
+        stuck_zero: true,
+        node_bias: true,
+        ..Default::default()
+    });
+    let (_vm, d) = random_model(&cfg, 8);
+    let mut samples = flight(d.window() + 150, 108);
+    let (c2, roll, yaw) = (Var::C2.index(), Var::Roll.index(), Var::Yaw.index());
+    for (t, s) in samples.iter_mut().enumerate() {
+        if (60..170).contains(&t) {
+            s[c2] = 0.0;
+        }
+        if t % 7 == 0 {
+            s[Var::Ax.index()] = 0.0;
+        }
+    }
+    for t in 120..200 {
+        samples[t][roll] = samples[119][roll];
+        samples[t][yaw] = samples[119][yaw];
+    }
+    let mut s = StreamingStdgcn::new(&d).unwrap();
+    let mut worst = Worst::default();
+    stream_and_compare(&d, &mut s, &samples, 10, &mut worst);
+    eprintln!("stuck-zero: {worst:?}");
+    assert!(worst.moved > 1e-3, "{worst:?}");
+}
+
 #[test]
 fn without_difference_layer_streams_exactly() {
     check_model(

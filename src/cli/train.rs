@@ -155,6 +155,11 @@ pub struct TrainArgs {
     /// without them, its biases are copied to every node.
     #[arg(long)]
     pub node_bias: bool,
+    /// Two more input channels (config.stuck_zero): the sample equals the
+    /// one before, the sample is exactly 0. With --init of a file without
+    /// them, their weights start at zero (the file's function is kept).
+    #[arg(long)]
+    pub stuck_zero: bool,
     /// Fit softmax temperatures on the validation flights and fold them
     /// into the model.
     #[arg(long)]
@@ -187,6 +192,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
             ("--no-graph", args.no_graph),
             ("--no-difference", args.no_difference),
             ("--node-bias", args.node_bias),
+            ("--stuck-zero", args.stuck_zero),
         ];
         if let Some((flag, _)) = stdgcn_only.iter().find(|(_, on)| *on) {
             bail!(
@@ -220,6 +226,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
                 model::weights::load(path).with_context(|| format!("--init {}", path.display()))?;
             ModelConfig {
                 node_bias: meta.config.node_bias || args.node_bias,
+                stuck_zero: meta.config.stuck_zero || args.stuck_zero,
                 ..meta.config
             }
         }
@@ -232,6 +239,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
             },
             node_classes: args.node_loss > 0.0,
             node_bias: args.node_bias,
+            stuck_zero: args.stuck_zero,
             ..ModelConfig::default()
         },
     };

@@ -64,6 +64,16 @@ pub struct ModelConfig {
     /// motors). Off in files written before it existed.
     #[serde(default)]
     pub node_bias: bool,
+    /// Two indicator channels after the difference orders: the sample equals
+    /// the one before (Δ¹x = 0 exactly: a frozen sensor, a lock) and the
+    /// sample is exactly the raw value 0 (a dead output: damage). Noise
+    /// makes both nearly impossible on a live signal, but a network reading
+    /// z-scored levels and differences cannot tell "exactly" from "about":
+    /// roll held at 0 rad looks like roll held near its hover level. Yaw's
+    /// zero channel is off (the network sees yaw relative to the window).
+    /// Off in files written before it existed.
+    #[serde(default)]
+    pub stuck_zero: bool,
 }
 
 impl Default for ModelConfig {
@@ -83,6 +93,7 @@ impl Default for ModelConfig {
             yaw_level: false,
             node_classes: false,
             node_bias: false,
+            stuck_zero: false,
         }
     }
 }
@@ -93,10 +104,11 @@ impl ModelConfig {
         self.node_bias.then_some(self.n_vars)
     }
 
-    /// Channels entering the first STGCM.
+    /// Channels entering the first STGCM: the difference orders, then the
+    /// stuck and zero indicators (see `stuck_zero`).
     pub fn input_channels(&self) -> usize {
         if self.use_difference {
-            self.diff_order + 1
+            self.diff_order + 1 + if self.stuck_zero { 2 } else { 0 }
         } else {
             1
         }
@@ -157,6 +169,9 @@ impl ModelConfig {
         }
         if self.use_difference && self.diff_order == 0 {
             return Err("diff_order must be at least 1 with use_difference".into());
+        }
+        if self.stuck_zero && !self.use_difference {
+            return Err("stuck_zero needs the difference layer (use_difference)".into());
         }
         if self.temporal_padding == TemporalPadding::Same && self.kernel.is_multiple_of(2) {
             return Err(format!(
@@ -230,5 +245,21 @@ mod tests {
             ..Default::default()
         };
         assert!(c.validate().unwrap_err().contains("channels"));
+        let c = ModelConfig {
+            stuck_zero: true,
+            use_difference: false,
+            ..Default::default()
+        };
+        assert!(c.validate().unwrap_err().contains("stuck_zero"));
+    }
+
+    #[test]
+    fn stuck_zero_adds_two_input_channels() {
+        let c = ModelConfig {
+            stuck_zero: true,
+            ..Default::default()
+        };
+        assert_eq!(c.validate(), Ok(()));
+        assert_eq!(c.input_channels(), 7);
     }
 }

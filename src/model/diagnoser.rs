@@ -52,13 +52,14 @@ impl Diagnoser {
         let dev = Device::Cpu;
         let a_hat = a_hat(meta.config.use_graph, &dev)?;
         let vb = VarBuilder::from_tensors(tensors, DType::F32, &dev);
-        let model = Stdgcn::new(&meta.config, &a_hat, vb)?;
+        let mut model = Stdgcn::new(&meta.config, &a_hat, vb)?;
+        model.set_zero_levels(&meta.zero_levels())?;
         Ok(Diagnoser { model, meta, a_hat })
     }
 
     /// From a model in memory (tests, training); `meta` must pass
     /// [`ModelMeta::check`] and describe `model`'s configuration.
-    pub fn from_parts(model: Stdgcn, meta: ModelMeta) -> Result<Self, ModelError> {
+    pub fn from_parts(mut model: Stdgcn, meta: ModelMeta) -> Result<Self, ModelError> {
         meta.check()?;
         if &meta.config != model.config() {
             return Err(ModelError::Mismatch {
@@ -67,6 +68,7 @@ impl Diagnoser {
                 found: format!("{:?}", meta.config),
             });
         }
+        model.set_zero_levels(&meta.zero_levels())?;
         let a_hat = model.a_hat().clone();
         Ok(Diagnoser { model, meta, a_hat })
     }
@@ -135,5 +137,56 @@ mod tests {
     fn diagnoser_can_move_to_an_inference_thread() {
         fn send_sync<T: Send + Sync>() {}
         send_sync::<Diagnoser>();
+    }
+
+    /// A dead output (raw 0) comes out of the preprocessing bit for bit at
+    /// the zero level, squashed or not, and the zero indicator fires on it
+    /// and on nothing else; yaw's level is off.
+    #[test]
+    fn raw_zero_lands_exactly_on_the_zero_level() {
+        use crate::model::{ModelConfig, TemporalPadding};
+        use crate::variables::{Var, N_VARS};
+        use candle_nn::{Module, VarMap};
+        let cfg = ModelConfig {
+            temporal_padding: TemporalPadding::Valid,
+            stuck_zero: true,
+            ..Default::default()
+        };
+        let vm = VarMap::new();
+        let net = crate::model::test_support::random_network(&vm, &cfg);
+        let mean: [f32; N_VARS] = std::array::from_fn(|k| 0.37 * k as f32 - 1.1);
+        let std: [f32; N_VARS] = std::array::from_fn(|k| 0.013 + 0.29 * k as f32);
+        for squash in [None, Some(2.0)] {
+            let mut meta = ModelMeta::new(cfg.clone(), mean, std, 10.0, Default::default());
+            meta.input_squash = squash;
+            let levels = meta.zero_levels();
+            assert!(levels[Var::Yaw.index()].is_nan());
+            let d = Diagnoser::from_parts(net.clone(), meta).unwrap();
+            // Every variable 0 on even ticks, 0.5 on odd ones.
+            let window: Vec<Sample> = (0..100)
+                .map(|t| [if t % 2 == 0 { 0.0 } else { 0.5 }; N_VARS])
+                .collect();
+            let x = d.preprocess(&[&window]).unwrap();
+            let row0: Vec<f32> = x.get(0).unwrap().get(0).unwrap().to_vec1().unwrap();
+            for k in 0..N_VARS {
+                if k != Var::Yaw.index() {
+                    assert_eq!(row0[k].to_bits(), levels[k].to_bits(), "var {k}");
+                }
+            }
+            let h = d
+                .model()
+                .difference()
+                .unwrap()
+                .forward(&x.unsqueeze(1).unwrap())
+                .unwrap();
+            // Channel 6 (zero) at the last column (tick 99, odd): 0; at the
+            // one before (tick 98, even): 1 but for yaw.
+            let zero: Vec<Vec<f32>> = h.get(0).unwrap().get(6).unwrap().to_vec2().unwrap();
+            let n = zero.len();
+            assert!(zero[n - 1].iter().all(|&v| v == 0.0));
+            for (k, &v) in zero[n - 2].iter().enumerate() {
+                assert_eq!(v, if k == Var::Yaw.index() { 0.0 } else { 1.0 }, "var {k}");
+            }
+        }
     }
 }

@@ -1,7 +1,9 @@
 //! The difference layer (paper section 3.3): backward differences of order
-//! 0..=D of every node's series, stacked as D + 1 channels.
+//! 0..=D of every node's series, stacked as D + 1 channels; with
+//! `stuck_zero` two indicator channels follow (see
+//! [`super::ModelConfig::stuck_zero`]).
 
-use candle_core::{bail, Result, Tensor};
+use candle_core::{bail, Device, Result, Tensor};
 
 use super::config::TemporalPadding;
 
@@ -10,16 +12,46 @@ use super::config::TemporalPadding;
 pub struct Difference {
     order: usize,
     padding: TemporalPadding,
+    stuck_zero: bool,
+    /// `[1, 1, 1, N]`: each node's normalised value of the raw 0, where the
+    /// zero indicator fires; NaN (never equal) where it is off.
+    zero_levels: Option<Tensor>,
 }
 
 impl Difference {
     pub fn new(order: usize, padding: TemporalPadding) -> Self {
-        Difference { order, padding }
+        Difference {
+            order,
+            padding,
+            stuck_zero: false,
+            zero_levels: None,
+        }
+    }
+
+    /// Adds the stuck and zero indicator channels; the zero levels must be
+    /// set ([`Self::set_zero_levels`]) before the first forward.
+    pub fn with_stuck_zero(mut self) -> Self {
+        self.stuck_zero = true;
+        self
     }
 
     /// The highest order D.
     pub fn order(&self) -> usize {
         self.order
+    }
+
+    /// Whether the indicator channels follow the orders.
+    pub fn stuck_zero(&self) -> bool {
+        self.stuck_zero
+    }
+
+    /// Where the zero indicator fires, per node: the normalised value that
+    /// the raw 0 becomes ([`super::ModelMeta::zero_levels`]); NaN turns a
+    /// node's indicator off. The input must hold exactly these values (the
+    /// same arithmetic), so a dead output is recognised bit for bit.
+    pub fn set_zero_levels(&mut self, levels: &[f32], device: &Device) -> Result<()> {
+        self.zero_levels = Some(Tensor::from_slice(levels, (1, 1, 1, levels.len()), device)?);
+        Ok(())
     }
 }
 
@@ -49,11 +81,26 @@ impl candle_nn::Module for Difference {
             let next = (prev.narrow(2, 1, len)? - prev.narrow(2, 0, len)?)?;
             orders.push(next);
         }
-        let aligned = orders
+        // (channel, the order it is aligned with: its first k ticks undefined).
+        let mut channels: Vec<(Tensor, usize)> = orders.iter().cloned().zip(0..).collect();
+        if self.stuck_zero {
+            let Some(levels) = &self.zero_levels else {
+                bail!("the difference layer's zero levels are not set (stuck_zero is on)");
+            };
+            if levels.dim(3)? != x.dim(3)? {
+                bail!("{} zero levels for {} nodes", levels.dim(3)?, x.dim(3)?);
+            }
+            let stuck = orders[1].eq(0f64)?.to_dtype(x.dtype())?;
+            let zero = x
+                .broadcast_eq(&levels.to_dtype(x.dtype())?)?
+                .to_dtype(x.dtype())?;
+            channels.push((stuck, 1));
+            channels.push((zero, 0));
+        }
+        let aligned = channels
             .iter()
-            .enumerate()
-            .map(|(k, d)| match self.padding {
-                TemporalPadding::Same => d.pad_with_zeros(2, k, 0),
+            .map(|(d, k)| match self.padding {
+                TemporalPadding::Same => d.pad_with_zeros(2, *k, 0),
                 TemporalPadding::Valid => d.narrow(2, self.order - k, t - self.order),
             })
             .collect::<Result<Vec<_>>>()?;
@@ -114,6 +161,40 @@ mod tests {
         let t = 9;
         let want = x[t] - 4. * x[t - 1] + 6. * x[t - 2] - 4. * x[t - 3] + x[t - 4];
         assert_eq!(*channel(&valid, 4).last().unwrap(), want);
+    }
+
+    #[test]
+    fn stuck_and_zero_indicators_fire_exactly() {
+        // Node 0: 0 at ticks 0..2, then 1, 1 (stuck), 3; node 1 never zero.
+        let x: [f32; 12] = [0., 5., 0., 5., 2., 5., 1., 5.5, 1., 6., 3., 6.];
+        let x = Tensor::from_slice(&x, (1, 1, 6, 2), &Device::Cpu).unwrap();
+        let mut d = Difference::new(2, TemporalPadding::Same).with_stuck_zero();
+        assert!(d.forward(&x).is_err(), "forward without zero levels");
+        d.set_zero_levels(&[0.0, f32::NAN], &Device::Cpu).unwrap();
+        let y = d.forward(&x).unwrap();
+        assert_eq!(y.dims(), [1, 5, 6, 2]);
+        let node = |k: usize, n: usize| -> Vec<f32> {
+            y.narrow(1, k, 1)
+                .unwrap()
+                .narrow(3, n, 1)
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1()
+                .unwrap()
+        };
+        // Stuck: Δ¹ = 0 from tick 1 on; tick 0 has no Δ¹ (padded 0).
+        assert_eq!(node(3, 0), [0., 1., 0., 0., 1., 0.]);
+        assert_eq!(node(3, 1), [0., 1., 1., 0., 0., 1.]);
+        assert_eq!(node(4, 0), [1., 1., 0., 0., 0., 0.]);
+        assert_eq!(node(4, 1), [0.; 6], "a NaN level never fires");
+        // Valid keeps the last columns, as for the orders.
+        let mut v = Difference::new(2, TemporalPadding::Valid).with_stuck_zero();
+        v.set_zero_levels(&[0.0, f32::NAN], &Device::Cpu).unwrap();
+        let yv = v.forward(&x).unwrap();
+        let tail = y.narrow(2, 2, 4).unwrap();
+        let diff = (tail - &yv).unwrap().abs().unwrap().max_all().unwrap();
+        assert_eq!(diff.to_scalar::<f32>().unwrap(), 0.0);
     }
 
     #[test]

@@ -37,6 +37,12 @@ pub fn measure(net: &Stdgcn, x: &Tensor) -> Result<Option<Vec<f32>>> {
     let hide_yaw = !net.config().yaw_level;
     let mut scale = Vec::with_capacity(c);
     for k in 0..c {
+        if k > diff.order() {
+            // The stuck and zero indicators are 0 or 1 already, and nearly
+            // always 0 on healthy windows: their RMS would blow them up.
+            scale.push(1.0);
+            continue;
+        }
         let rows = per_order.get(k)?.to_vec2::<f32>()?;
         let (mut sq, mut count) = (0f64, 0usize);
         for row in &rows {
@@ -60,7 +66,7 @@ pub fn measure(net: &Stdgcn, x: &Tensor) -> Result<Option<Vec<f32>>> {
 /// Tensors whose input is the difference layer's output, and the axis of
 /// their input channel: stgcm1's first gated convolution `[2·C, C_in, K]`
 /// and its residual projection `[C, C_in]`.
-const READERS: [(&str, usize); 2] = [
+pub(crate) const READERS: [(&str, usize); 2] = [
     ("stgcm1.temporal1.weight", 1),
     ("stgcm1.residual.weight", 1),
 ];

@@ -43,6 +43,7 @@ pub mod network;
 pub mod node_bias;
 mod seeded_init;
 pub mod stgcm;
+pub mod stuck_zero;
 pub mod weights;
 
 // The incremental (one column per tick) runner.

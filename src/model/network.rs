@@ -69,9 +69,14 @@ impl Stdgcn {
         }
         let a_hat = a_hat.to_dtype(DType::F32)?;
         let padding = config.temporal_padding;
-        let difference = config
-            .use_difference
-            .then(|| Difference::new(config.diff_order, padding));
+        let difference = config.use_difference.then(|| {
+            let d = Difference::new(config.diff_order, padding);
+            if config.stuck_zero {
+                d.with_stuck_zero()
+            } else {
+                d
+            }
+        });
         let yaw_mask = if config.yaw_level {
             None
         } else {
@@ -135,6 +140,17 @@ impl Stdgcn {
             }
         };
         Ok(())
+    }
+
+    /// Tells the difference layer where each node's raw 0 lies after
+    /// normalisation ([`super::ModelMeta::zero_levels`]); needed before a
+    /// forward when `config.stuck_zero` is on, ignored otherwise.
+    pub fn set_zero_levels(&mut self, levels: &[f32]) -> Result<()> {
+        let device = self.a_hat.device().clone();
+        match &mut self.difference {
+            Some(d) if d.stuck_zero() => d.set_zero_levels(levels, &device),
+            _ => Ok(()),
+        }
     }
 
     /// The factors set by [`Self::set_input_scale`].

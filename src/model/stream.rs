@@ -56,7 +56,11 @@ pub struct StreamingStdgcn {
     /// Scratch `[D + 1][N]`: the normalised last D + 1 samples, oldest
     /// first, then their differences.
     z: Vec<f32>,
-    /// The newest input column of the first STGCM, `[D + 1][N]`.
+    /// Where the zero indicator fires per node, with `config.stuck_zero`
+    /// (see `ModelMeta::zero_levels`).
+    zero_levels: Option<[f32; N]>,
+    /// The newest input column of the first STGCM, `[C_in][N]`: orders
+    /// 0..=D, then (with `stuck_zero`) the stuck and zero indicators.
     input: Vec<f32>,
     blocks: Vec<BlockStage>,
     head: HeadStage,
@@ -109,7 +113,8 @@ impl StreamingStdgcn {
             diff_order,
             raw: (diff_order > 0).then(|| ColumnRing::new(diff_order, N)),
             z: vec![0.0; (diff_order + 1) * N],
-            input: vec![0.0; (diff_order + 1) * N],
+            zero_levels: (diff_order > 0 && cfg.stuck_zero).then(|| meta.zero_levels()),
+            input: vec![0.0; cfg.input_channels() * N],
             blocks,
             head,
             samples: 0,
@@ -275,6 +280,15 @@ impl StreamingStdgcn {
                 }
             }
             self.input[k * N..(k + 1) * N].copy_from_slice(&z[d * N..(d + 1) * N]);
+        }
+        if let Some(levels) = &self.zero_levels {
+            // Exact comparisons, as the batch layer makes them: Δ¹ of the
+            // newest sample is 0, the newest sample is the raw 0.
+            let indicator = |on: bool| if on { 1.0 } else { 0.0 };
+            for k in 0..N {
+                self.input[(d + 1) * N + k] = indicator(self.input[N + k] == 0.0);
+                self.input[(d + 2) * N + k] = indicator(self.input[k] == levels[k]);
+            }
         }
         if self.zero_yaw_level {
             self.input[yaw] = 0.0;

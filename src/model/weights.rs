@@ -127,6 +127,20 @@ impl ModelMeta {
         self.arch_sizes = spec.map(|s| s.sizes.clone());
     }
 
+    /// Each variable's normalised value of the raw 0, computed exactly as
+    /// [`Self::preprocess`] computes it, so that a dead output equals it bit
+    /// for bit (the zero indicator of `config.stuck_zero`). Yaw's is NaN:
+    /// the network sees yaw relative to the window, where 0 means nothing.
+    pub fn zero_levels(&self) -> [f32; N_VARS] {
+        std::array::from_fn(|k| {
+            if k == Var::Yaw.index() && self.yaw_relative {
+                f32::NAN
+            } else {
+                self.squash(k, (0.0 - self.norm_mean[k]) / self.norm_std[k])
+            }
+        })
+    }
+
     /// The input squashing of variable `k` (see [`Self::input_squash`]),
     /// applied to its normalised value `z`.
     pub fn squash(&self, k: usize, z: f32) -> f32 {

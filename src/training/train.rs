@@ -325,9 +325,11 @@ pub fn train_windows(
     anyhow::ensure!(!fit_ex.is_empty(), "training set is empty");
     let (mean, std) = match &start {
         Some((from, _)) => {
-            // A file without per-node biases may start a model with them.
+            // A file without per-node biases or the indicator channels may
+            // start a model with them.
             let from_cfg = ModelConfig {
                 node_bias: from.config.node_bias || model_cfg.node_bias,
+                stuck_zero: from.config.stuck_zero || model_cfg.stuck_zero,
                 ..from.config.clone()
             };
             anyhow::ensure!(
@@ -350,6 +352,9 @@ pub fn train_windows(
     let varmap = VarMap::new();
     let vb = model::seeded_var_builder(&varmap, cfg.seed, DType::F32, &device);
     let mut net = Network::new(model_cfg, cfg.arch.as_ref(), vb)?;
+    if let Some(stdgcn) = net.stdgcn_mut() {
+        stdgcn.set_zero_levels(&meta.zero_levels())?;
+    }
     let scale = match (cfg.scale_orders, net.stdgcn()) {
         (true, Some(stdgcn)) => {
             let x = healthy_inputs(fit_ds, fit_ex, &meta)?;
@@ -362,6 +367,10 @@ pub fn train_windows(
         if model_cfg.node_bias && !from.config.node_bias {
             let n = model::node_bias::spread(&varmap, &mut tensors)?;
             tracing::info!("{n} gated-convolution biases spread to every node");
+        }
+        if model_cfg.stuck_zero && !from.config.stuck_zero {
+            let n = model::stuck_zero::widen(&varmap, &mut tensors)?;
+            tracing::info!("{n} input weights widened to the stuck and zero channels");
         }
         for name in varmap.data().lock().expect("varmap lock").keys() {
             anyhow::ensure!(
