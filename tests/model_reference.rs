@@ -68,6 +68,33 @@ fn windows(n: usize, len: usize, seed: u64) -> Vec<Vec<Sample>> {
         .collect()
 }
 
+/// Faults for the stuck and zero channels: window 0 has c2 dead (0) from
+/// tick 60 and roll frozen from tick 30; window 1 has ax at 0 every fifth
+/// tick and yaw frozen over ticks 50..80; window 2 is left as it was.
+fn dead_and_frozen(w: &mut [Vec<Sample>]) {
+    let (c2, roll, yaw, ax) = (
+        Var::C2.index(),
+        Var::Roll.index(),
+        Var::Yaw.index(),
+        Var::Ax.index(),
+    );
+    let len = w[0].len();
+    for t in 0..len {
+        if t >= 60 {
+            w[0][t][c2] = 0.0;
+        }
+        if t >= 30 {
+            w[0][t][roll] = w[0][29][roll];
+        }
+        if t % 5 == 0 {
+            w[1][t][ax] = 0.0;
+        }
+        if (50..80).contains(&t) {
+            w[1][t][yaw] = w[1][49][yaw];
+        }
+    }
+}
+
 struct Case {
     dir: PathBuf,
 }
@@ -133,9 +160,12 @@ fn check(tag: &str, cfg: ModelConfig, seed: u64) {
     std::fs::create_dir_all(&case.dir).unwrap();
 
     let vm = VarMap::new();
-    let model = new_network(&cfg, &vm);
+    let mut model = new_network(&cfg, &vm);
     randomize(&vm, seed);
-    let w = windows(3, cfg.window, seed + 1);
+    let mut w = windows(3, cfg.window, seed + 1);
+    if cfg.stuck_zero {
+        dead_and_frozen(&mut w);
+    }
     // Normalisation roughly matching the windows, yaw relative.
     let mut mean = [0f32; N_VARS];
     let mut std = [1f32; N_VARS];
@@ -151,6 +181,7 @@ fn check(tag: &str, cfg: ModelConfig, seed: u64) {
         std[v.index()] = s;
     }
     let meta = ModelMeta::new(cfg.clone(), mean, std, 10.0, Provenance::default());
+    model.set_zero_levels(&meta.zero_levels()).unwrap();
     let weights = case.dir.join("model.safetensors");
     save(&vm, &meta, &weights).unwrap();
 
@@ -221,6 +252,22 @@ fn ablation_without_graph_matches_numpy() {
             ..Default::default()
         },
         30,
+    );
+}
+
+/// The stuck and zero indicator channels, on windows where they fire: the
+/// reference computes them from the raw values (equal to the tick before,
+/// exactly 0), the network from the normalised ones.
+#[test]
+fn stuck_zero_channels_match_numpy() {
+    check(
+        "stuck-zero",
+        ModelConfig {
+            temporal_padding: TemporalPadding::Valid,
+            stuck_zero: true,
+            ..Default::default()
+        },
+        50,
     );
 }
 

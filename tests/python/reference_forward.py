@@ -76,6 +76,20 @@ def difference(x, order, valid):
     return np.concatenate(out, axis=1)
 
 
+def stuck_zero(raw, order, valid, yaw):
+    """Indicator channels from the raw windows [B,T,N]: equal to the tick
+    before (aligned like order 1), exactly 0 (aligned like order 0; never
+    for yaw, which the network sees relative to the window)."""
+    t = raw.shape[1]
+    stuck = (raw[:, 1:] == raw[:, :-1]).astype(np.float64)[:, None]
+    zero = (raw == 0.0).astype(np.float64)[:, None]
+    zero[:, :, :, yaw] = 0.0
+    if valid:
+        return np.concatenate([stuck[:, :, stuck.shape[2] - (t - order) :], zero[:, :, order:]], axis=1)
+    stuck = np.pad(stuck, ((0, 0), (0, 0), (1, 0), (0, 0)))
+    return np.concatenate([stuck, zero], axis=1)
+
+
 def gated_conv(x, w, b, valid):
     """GLU over time: (K1*x + b1) * sigmoid(K2*x + b2); w [2Co, Ci, K]."""
     k = w.shape[2]
@@ -116,12 +130,15 @@ def stgcm(x, p, prefix, a_hat, valid):
     return batch_norm_eval(h + r, p, f"{prefix}.bn")
 
 
-def forward(x, p, cfg, a_hat, yaw):
-    """x [B,T,N] normalised -> (class logits [B,C], node logits [B,N])."""
+def forward(x, p, cfg, a_hat, yaw, raw):
+    """x [B,T,N] normalised, raw [B,T,N] as given -> (class logits [B,C],
+    node logits [B,N])."""
     valid = cfg["temporal_padding"] == "valid"
     h = x[:, None, :, :]
     if cfg["use_difference"]:
         h = difference(h, cfg["diff_order"], valid)
+        if cfg.get("stuck_zero", False):
+            h = np.concatenate([h, stuck_zero(raw, cfg["diff_order"], valid, yaw)], axis=1)
     if not cfg.get("yaw_level", False):
         # The network sees yaw only through its differences.
         h = h.copy()
@@ -158,7 +175,8 @@ def main(argv):
     if x.shape[1:] != (meta["window"], len(meta["variables"])):
         raise ValueError(f"windows have shape {x.shape}")
     a_hat = normalized_adjacency(meta["variables"], meta["graph_edges"])
-    class_logits, node_logits = forward(x, params, cfg, a_hat, meta["variables"].index("yaw"))
+    raw = np.array(windows, dtype=np.float32).astype(np.float64)
+    class_logits, node_logits = forward(x, params, cfg, a_hat, meta["variables"].index("yaw"), raw)
     out = {
         "class_logits": class_logits.tolist(),
         "node_logits": node_logits.tolist(),
