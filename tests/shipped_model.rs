@@ -1,13 +1,10 @@
 //! The shipped model, re-evaluated on freshly simulated flights whose seeds
 //! (hence airframes, winds and pilots) it never saw in training (it was
-//! trained on seeds from 1,000,000, 2,000,000, 3,000,000 and 6,000,000 and
-//! validated on 90000..90012; models/README.md). Measured here: 68.6 %
-//! accuracy, 89.0 % faulty variable over 299 windows (the stage-3 file:
-//! 76.3 % and 87.0 %; on the card's 24 seeds it is the other way round,
-//! 61.6 % against 59.9 %: three flights are a small sample). The floors sit below the
-//! held-out figures of models/README.md by a margin for the small sample
-//! drawn here, so a broken model, a changed extraction path or a changed
-//! simulator fails this test.
+//! trained on seeds from 1,000,000, 2,000,000, 3,000,000, 6,000,000 and
+//! 7,000,000 and validated on 90000..90012; models/README.md). Measured
+//! here: 85.6 % accuracy, 94.7 % faulty variable over 299 windows (the
+//! stage-5 file: 68.6 % and 89.0 %). The floors sit just below, so a broken
+//! model, a changed extraction path or a changed simulator fails this test.
 
 use std::path::Path;
 
@@ -20,9 +17,9 @@ use uavdiag::training::metrics::Confusion;
 use uavdiag::training::train;
 
 /// Window accuracy floor on the fresh flights (see models/README.md).
-const ACCURACY_FLOOR: f64 = 0.67;
+const ACCURACY_FLOOR: f64 = 0.84;
 /// Faulty-variable accuracy floor on the fresh flights' faulty windows.
-const VARIABLE_FLOOR: f64 = 0.87;
+const VARIABLE_FLOOR: f64 = 0.93;
 /// The same floors for `models/stdgcn-real.safetensors`.
 const REAL_ACCURACY_FLOOR: f64 = 0.62;
 const REAL_VARIABLE_FLOOR: f64 = 0.82;
@@ -123,7 +120,8 @@ fn above_floors(file: &str, accuracy: f64, variable: f64) {
 
 /// On the healthy armed flight of a real log it never trained on (the
 /// dronekit tlog, held out), the real-trained file alarms on far fewer
-/// windows than the simulation-only file (measured: 36 and 100 of 193).
+/// windows than the simulation-only file (measured: 36, and 152 of 193 with
+/// the stage-6 default; stage 5: 100).
 #[test]
 fn real_trained_model_alarms_less_on_a_real_log_it_never_saw() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))

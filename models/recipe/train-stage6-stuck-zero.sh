@@ -6,6 +6,10 @@
 # epoch seeds (7,000,000 on), the same validation flights 90000..90011.
 #
 #   models/recipe/train-stage6-stuck-zero.sh [OUT_DIR] [INIT]   (defaults out/train6, models/stdgcn.safetensors)
+# The shipped file (stage 6) was this script with EPOCHS=60 and INIT the
+# stage-5 file: `git show 9cefc7a:models/stdgcn.safetensors > stage5.safetensors`.
+# From a file that has the channels already (the shipped one) it is another
+# cycle of training.
 # Resume an interrupted run with INIT=OUT_DIR/stage6/ckpt/<last>.safetensors
 # and EPOCH_SEED moved past the epochs done.
 set -euo pipefail
