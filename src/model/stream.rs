@@ -285,9 +285,9 @@ impl StreamingStdgcn {
             // Exact comparisons, as the batch layer makes them: Δ¹ of the
             // newest sample is 0, the newest sample is the raw 0.
             let indicator = |on: bool| if on { 1.0 } else { 0.0 };
-            for k in 0..N {
+            for (k, &level) in levels.iter().enumerate() {
                 self.input[(d + 1) * N + k] = indicator(self.input[N + k] == 0.0);
-                self.input[(d + 2) * N + k] = indicator(self.input[k] == levels[k]);
+                self.input[(d + 2) * N + k] = indicator(self.input[k] == level);
             }
         }
         if self.zero_yaw_level {
