@@ -233,6 +233,27 @@ pub fn render(r: &ImportReport) -> String {
             s.duplicates
         );
     }
+    let _ = writeln!(o, "timing (armed; src/telemetry/timing.rs):");
+    for g in Group::ALL {
+        let Some(t) = r.timing.group(g) else {
+            let _ = writeln!(o, "  {:<9} too few intervals", g.name());
+            continue;
+        };
+        let _ = writeln!(
+            o,
+            "  {:<9} {:>7} intervals  {:>6.2} Hz  period {:.1} ms  jitter {:.2} ms ({:.1} %)  drops {:.2} %  duplicates {:.2} %  repeats {:.2} % (isolated {:.2} %)",
+            g.name(),
+            t.intervals,
+            t.rate_hz,
+            t.period_s * 1e3,
+            t.jitter_s * 1e3,
+            100.0 * t.jitter_share(),
+            100.0 * t.drops,
+            100.0 * t.duplicates,
+            100.0 * t.repeats,
+            100.0 * t.isolated_repeats
+        );
+    }
     let rs = &r.resample;
     let pct = if r.ticks > 0 {
         100.0 * r.valid_ticks as f64 / r.ticks as f64

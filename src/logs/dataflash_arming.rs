@@ -44,6 +44,17 @@ impl DfArming {
         }
     }
 
+    /// The state now (`None` before the first arming event).
+    pub fn state(&self) -> Option<bool> {
+        self.state
+    }
+
+    /// The state before the first arming event, as [`Self::finish`] fills
+    /// it in (`None` while no event came).
+    pub fn before_first_event(&self) -> Option<bool> {
+        self.first_event.map(|first| !first)
+    }
+
     /// A tick was made: it gets the state now.
     pub fn tick(&mut self) {
         self.at_tick.push(self.state);

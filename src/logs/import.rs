@@ -29,6 +29,7 @@ use crate::telemetry::pipeline::Pipeline;
 use crate::telemetry::resample::{
     Group, ResampleConfig, ResampleConfigError, ResampleStats, Resampler, Tick,
 };
+use crate::telemetry::timing::{StreamTimings, TimingMeter};
 use crate::variables::Var;
 
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -109,6 +110,9 @@ pub struct ImportReport {
     pub extract: Option<ExtractStats>,
     pub dataflash_extract: Option<DfExtractStats>,
     pub resample: ResampleStats,
+    /// How each group's observations arrived on the armed stretches (rate,
+    /// jitter, drops, repeats: [`crate::telemetry::timing`]).
+    pub timing: StreamTimings,
     pub ticks: usize,
     pub valid_ticks: usize,
     pub segments: Vec<Segment>,
@@ -139,6 +143,7 @@ impl ImportReport {
             extract: None,
             dataflash_extract: None,
             resample: ResampleStats::default(),
+            timing: StreamTimings::default(),
             ticks: 0,
             valid_ticks: 0,
             segments: Vec::new(),
@@ -362,6 +367,7 @@ fn scan_dataflash<S: DfSource>(
     let mut resampler = resampler(&cfg.resample);
     let mut extractor = DfExtractor::new(cfg.dataflash.clone());
     let mut arming = DfArming::default();
+    let mut timing = TimingMeter::new(cfg.resample.max_jump_s);
     let mut obs = Vec::new();
     // Names the FMT records declare, to tell "declared, never logged" from
     // "not in this firmware's log at all".
@@ -381,6 +387,7 @@ fn scan_dataflash<S: DfSource>(
         extractor.push(format, &msg, &mut obs);
         for o in obs.drain(..) {
             report.stamp(o.t_s);
+            timing.push(&o, arming.state());
             resampler.push(o);
             while let Some(tick) = resampler.poll() {
                 series.take(tick);
@@ -392,6 +399,7 @@ fn scan_dataflash<S: DfSource>(
     report.dataflash = Some(reader.stats().clone());
     report.dataflash_extract = Some(extractor.stats().clone());
     report.missing = missing_dataflash(&resampler, &report, &declared, &cfg.dataflash);
+    report.timing = timing.finish(arming.before_first_event());
     let (series, mut report) = series.finish(report, resampler.stats());
     report.armed = arming.finish();
     Ok((series, report))
@@ -409,6 +417,7 @@ struct MavlinkImport {
     armed: Option<bool>,
     armed_at_tick: Vec<Option<bool>>,
     heartbeat_seen: bool,
+    timing: TimingMeter,
 }
 
 impl MavlinkImport {
@@ -424,6 +433,7 @@ impl MavlinkImport {
             armed: None,
             armed_at_tick: Vec::new(),
             heartbeat_seen: false,
+            timing: TimingMeter::new(cfg.resample.max_jump_s),
         }
     }
 
@@ -444,7 +454,9 @@ impl MavlinkImport {
                 self.heartbeat_seen = true;
             }
         }
-        self.pipeline.push(header, msg);
+        let (timing, armed) = (&mut self.timing, self.armed);
+        self.pipeline
+            .push_observed(header, msg, &mut |o| timing.push(o, armed));
         while let Some(tick) = self.pipeline.poll() {
             self.series.take(tick);
             self.armed_at_tick.push(self.armed);
@@ -470,6 +482,7 @@ impl MavlinkImport {
             &r.config.extract,
         );
         r.armed = self.heartbeat_seen.then_some(self.armed_at_tick);
+        r.timing = self.timing.finish(None);
         self.series
             .finish(self.report, self.pipeline.resampler().stats())
     }

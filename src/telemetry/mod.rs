@@ -9,6 +9,8 @@
 //!   vehicle clock, gaps marked, yaw unwrapped, angular accelerations derived.
 //! - [`window`]: the last 100 samples, as the model sees them.
 //! - [`pipeline`]: extract + resample, driven message by message (the daemon).
+//! - [`timing`]: how each group's observations arrived (rate, jitter, drops,
+//!   repeats), measured by the import on logs and simulated flights alike.
 pub mod arming;
 pub mod config;
 pub mod extract;
@@ -17,4 +19,5 @@ pub mod imu_source;
 pub mod observation;
 pub mod pipeline;
 pub mod resample;
+pub mod timing;
 pub mod window;

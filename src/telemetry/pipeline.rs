@@ -47,6 +47,17 @@ impl Pipeline {
 
     /// Take one message; then [`Self::poll`] for the ticks it completed.
     pub fn push(&mut self, header: &MavHeader, msg: &MavMessage) {
+        self.push_observed(header, msg, &mut |_| {});
+    }
+
+    /// [`Self::push`], showing `seen` each observation the message gave
+    /// before the resampler takes it (the import measures their timing).
+    pub fn push_observed(
+        &mut self,
+        header: &MavHeader,
+        msg: &MavMessage,
+        seen: &mut dyn FnMut(&Observation),
+    ) {
         let before = self.extractor.stats().imu_source;
         self.extractor.push(header, msg, &mut self.scratch);
         // `auto` went over to another IMU (not its first choice): its
@@ -57,6 +68,7 @@ impl Pipeline {
             self.resampler.sensor_changed(Group::Accel);
         }
         for obs in self.scratch.drain(..) {
+            seen(&obs);
             self.resampler.push(obs);
         }
     }

@@ -89,6 +89,29 @@ pub fn flight_stats(series: &FlightSeries) -> FlightStats {
     }
 }
 
+/// Per variable (in [`Var`] order), the share of consecutive valid ticks
+/// where it equals its value at the tick before exactly: "stuck". A stream
+/// slower than the tick rate makes it (ticks interpolated on one straight
+/// line have one derivative), and so do a repeated message, a value's
+/// resolution and motors at idle. `None` with fewer than [`MIN_TICKS`] / 2
+/// such pairs.
+pub fn stuck_shares(series: &FlightSeries) -> Vec<Option<f64>> {
+    let pairs: Vec<usize> = (1..series.len())
+        .filter(|&i| series.valid[i] && series.valid[i - 1])
+        .collect();
+    Var::ALL
+        .iter()
+        .map(|&v| {
+            let k = v as usize;
+            let stuck = pairs
+                .iter()
+                .filter(|&&i| series.samples[i][k] == series.samples[i - 1][k])
+                .count();
+            (pairs.len() >= MIN_TICKS / 2).then(|| stuck as f64 / pairs.len() as f64)
+        })
+        .collect()
+}
+
 /// The smallest and largest of each figure over many flights (the
 /// simulator's range), per variable.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -243,6 +266,31 @@ mod tests {
         assert_eq!(st.valid_ticks, 1_800);
         let ax = st.vars[Var::Ax as usize].unwrap();
         assert!(ax.p99 < 1.0 && ax.step < 2.0, "{ax:?}");
+    }
+
+    #[test]
+    fn stuck_counts_repeated_values_on_valid_pairs_only() {
+        let n = 200;
+        let samples: Vec<Sample> = (0..n)
+            .map(|i| {
+                let mut s = [i as f32; N_VARS];
+                // c1 holds every other tick; roll never changes.
+                s[Var::C1 as usize] = (i / 2) as f32;
+                s[Var::Roll as usize] = 0.5;
+                s
+            })
+            .collect();
+        // Tick 100 invalid: the pairs (99, 100) and (100, 101) do not count.
+        let mut valid = vec![true; n];
+        valid[100] = false;
+        let st = stuck_shares(&series(samples, valid));
+        let share = |v: Var| st[v as usize].unwrap();
+        assert_eq!(share(Var::Roll), 1.0);
+        assert_eq!(share(Var::Az), 0.0);
+        // Pairs (2j, 2j + 1) are stuck: 100 of the 199, less (100, 101).
+        assert!((share(Var::C1) - 99.0 / 197.0).abs() < 1e-12, "{st:?}");
+        let short = stuck_shares(&series(vec![[0.0; N_VARS]; 10], vec![true; 10]));
+        assert!(short.iter().all(Option::is_none));
     }
 
     #[test]
