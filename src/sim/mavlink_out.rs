@@ -14,6 +14,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::airframe::GRAVITY;
+use super::domain::{StreamTiming, TelemetryTiming};
 use super::flight_mode::FlightMode;
 use super::sensors::ImuSample;
 use super::SimError;
@@ -94,6 +95,28 @@ pub enum Stream {
 }
 
 impl Stream {
+    /// Every stream, in the order of their `as usize` index.
+    pub const ALL: [Stream; 7] = [
+        Stream::Heartbeat,
+        Stream::SystemTime,
+        Stream::Attitude,
+        Stream::ServoOutputRaw,
+        Stream::RawImu,
+        Stream::ScaledImu,
+        Stream::HighresImu,
+    ];
+
+    /// A fitted flight's timing of this stream's group (`None`: HEARTBEAT
+    /// and SYSTEM_TIME, which keep their configured rates).
+    pub fn timing(self, t: &TelemetryTiming) -> Option<&StreamTiming> {
+        match self {
+            Stream::Heartbeat | Stream::SystemTime => None,
+            Stream::Attitude => Some(&t.attitude),
+            Stream::ServoOutputRaw => Some(&t.pwm),
+            Stream::RawImu | Stream::ScaledImu | Stream::HighresImu => Some(&t.imu),
+        }
+    }
+
     /// Whether building this message samples the IMU (at send time, no
     /// averaging, as ArduPilot's RAW_IMU does).
     pub fn samples_imu(self) -> bool {
@@ -108,6 +131,8 @@ impl Stream {
 struct Entry {
     stream: Stream,
     period: f64,
+    /// σ of a send time around its schedule (s).
+    jitter_s: f64,
     next_nominal: f64,
     next_send: f64,
 }
@@ -116,45 +141,54 @@ struct Entry {
 #[derive(Debug, Clone)]
 pub struct Scheduler {
     entries: Vec<Entry>,
-    jitter_s: f64,
     rng: StdRng,
 }
 
 impl Scheduler {
     /// Streams start at random phases after `t0` (vehicle clock).
-    pub fn new(rates: &StreamRates, t0: f64, mut rng: StdRng) -> Scheduler {
-        let jitter_s = rates.jitter_ms * 1e-3;
+    pub fn new(rates: &StreamRates, t0: f64, rng: StdRng) -> Scheduler {
+        Self::with_timing(rates, t0, rng, None)
+    }
+
+    /// Like [`Self::new`], with a fitted flight's rates and jitter for the
+    /// streams that are on (`timing`; `None` is [`Self::new`], draw for draw).
+    pub fn with_timing(
+        rates: &StreamRates,
+        t0: f64,
+        mut rng: StdRng,
+        timing: Option<&TelemetryTiming>,
+    ) -> Scheduler {
         let mut entries = Vec::new();
         for (stream, hz) in rates.list() {
             if hz <= 0.0 {
                 continue;
             }
-            let period = 1.0 / hz;
+            let fitted = timing.and_then(|t| stream.timing(t));
+            let period = 1.0 / fitted.map_or(hz, |f| f.rate_hz);
+            let jitter_s = fitted.map_or(rates.jitter_ms * 1e-3, |f| f.jitter * period);
             let next_nominal = t0 + rng.random_range(0.0..period);
             entries.push(Entry {
                 stream,
                 period,
+                jitter_s,
                 next_nominal,
                 next_send: next_nominal,
             });
         }
-        let mut s = Scheduler {
-            entries,
-            jitter_s,
-            rng,
-        };
+        let mut s = Scheduler { entries, rng };
         for i in 0..s.entries.len() {
-            s.entries[i].next_send = s.entries[i].next_nominal + s.jitter();
+            s.entries[i].next_send = s.entries[i].next_nominal + s.jitter(i);
         }
         s
     }
 
-    fn jitter(&mut self) -> f64 {
-        if self.jitter_s <= 0.0 {
+    fn jitter(&mut self, entry: usize) -> f64 {
+        let sigma = self.entries[entry].jitter_s;
+        if sigma <= 0.0 {
             return 0.0;
         }
         let n: f64 = self.rng.sample(StandardNormal);
-        (n * self.jitter_s).clamp(-3.0 * self.jitter_s, 3.0 * self.jitter_s)
+        (n * sigma).clamp(-3.0 * sigma, 3.0 * sigma)
     }
 
     /// Append every send due before `t_end`, in time order.
@@ -164,7 +198,7 @@ impl Scheduler {
             while self.entries[i].next_send < t_end {
                 out.push((self.entries[i].next_send, self.entries[i].stream));
                 self.entries[i].next_nominal += self.entries[i].period;
-                let j = self.jitter();
+                let j = self.jitter(i);
                 self.entries[i].next_send = self.entries[i].next_nominal + j;
             }
         }
@@ -300,4 +334,85 @@ pub fn message(stream: Stream, t: f64, tm: &Telemetry, imu: Option<&ImuSample>) 
 
 fn to_i16(x: f64) -> i16 {
     x.round().clamp(i16::MIN as f64, i16::MAX as f64) as i16
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn sends(s: &mut Scheduler, until: f64) -> Vec<(f64, Stream)> {
+        let mut out = Vec::new();
+        let mut t = 0.0;
+        while t < until {
+            t += 0.0025;
+            s.due_before(t, &mut out);
+        }
+        out
+    }
+
+    #[test]
+    fn fitted_timing_sets_the_rate_and_jitter_of_its_groups_only() {
+        let fast = StreamTiming {
+            rate_hz: 40.0,
+            jitter: 0.1,
+            drop: 0.0,
+            repeat: 0.0,
+        };
+        let timing = TelemetryTiming {
+            link: false,
+            pwm: StreamTiming {
+                rate_hz: 3.0,
+                ..fast
+            },
+            attitude: fast,
+            imu: fast,
+        };
+        let rates = StreamRates::default();
+        let rng = || StdRng::seed_from_u64(9);
+        let out = sends(
+            &mut Scheduler::with_timing(&rates, 0.0, rng(), Some(&timing)),
+            200.0,
+        );
+        let of = |stream: Stream| -> Vec<f64> {
+            out.iter()
+                .filter(|(_, s)| *s == stream)
+                .map(|(t, _)| *t)
+                .collect()
+        };
+        for (stream, hz, jitter) in [
+            (Stream::ServoOutputRaw, 3.0, 0.1 / 3.0),
+            (Stream::Attitude, 40.0, 0.1 / 40.0),
+            (Stream::RawImu, 40.0, 0.1 / 40.0),
+            (Stream::ScaledImu, 40.0, 0.1 / 40.0),
+            (Stream::Heartbeat, 1.0, rates.jitter_ms * 1e-3),
+        ] {
+            let t = of(stream);
+            assert!(
+                (t.len() as f64 - 200.0 * hz).abs() <= 1.0,
+                "{stream:?}: {}",
+                t.len()
+            );
+            // Intervals spread √2 σ (a little less: clipped at 3σ).
+            let dt: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+            let mean = dt.iter().sum::<f64>() / dt.len() as f64;
+            let sd = (dt.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / dt.len() as f64).sqrt();
+            let want = 2f64.sqrt() * jitter;
+            assert!(
+                (sd / want - 1.0).abs() < 0.15,
+                "{stream:?}: σ {sd} for {want}"
+            );
+        }
+        // No timing: the configured rates.
+        let nominal = sends(&mut Scheduler::with_timing(&rates, 0.0, rng(), None), 10.0);
+        let plain = sends(&mut Scheduler::new(&rates, 0.0, rng()), 10.0);
+        assert_eq!(nominal, plain);
+        assert_eq!(
+            nominal
+                .iter()
+                .filter(|(_, s)| *s == Stream::Attitude)
+                .count(),
+            250
+        );
+    }
 }

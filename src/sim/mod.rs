@@ -47,6 +47,6 @@ pub use error::SimError;
 pub use flight_mode::FlightMode;
 pub use mavlink_out::StreamRates;
 pub use mission::{ManeuverKind, Outcome, WaypointEvent};
-pub use simulator::{fly, SimFlight, Simulator};
+pub use simulator::{domain_draws, fly, SimFlight, Simulator};
 pub use truth::TruthSample;
 pub use wind::WindConfig;

@@ -11,6 +11,7 @@ use rand::{Rng, SeedableRng};
 use super::airframe::{actuator_to_pwm, thrust_to_actuator, Airframe};
 use super::config::{AirframeSpec, SimConfig};
 use super::controller::{Controller, Feedback, PWM_DISARMED};
+use super::domain::{NoiseScale, SimDomain, TelemetryTiming};
 use super::dynamics::RigidBody;
 use super::estimator::AttitudeEstimator;
 use super::flight_mode::FlightMode;
@@ -18,7 +19,7 @@ use super::flight_plan::FlightPlan;
 use super::mavlink_out::{message, Scheduler, Stream, Telemetry};
 use super::mission::WaypointEvent;
 use super::motors::Motors;
-use super::sensors::Imu;
+use super::sensors::{Imu, ImuSample};
 use super::truth::TruthSample;
 use super::vehicle_view::VehicleView;
 use super::wind::Wind;
@@ -79,6 +80,37 @@ fn sub_rng(seed: u64, stream: u64) -> StdRng {
     StdRng::seed_from_u64(z ^ (z >> 31))
 }
 
+/// What the domain draws for the flight of `seed`: the IMU's noise factors
+/// (stream 10, whose first draw also decides a mixed flight) and the
+/// telemetry timing (stream 11; `None`: the configured rates). A nominal
+/// flight draws nothing.
+pub fn domain_draws(seed: u64, domain: SimDomain) -> (NoiseScale, Option<TelemetryTiming>) {
+    let mut rng = sub_rng(seed, 10);
+    let domain = domain.resolve(&mut rng);
+    let noise = domain.noise_scale(&mut rng);
+    (noise, domain.telemetry_timing(&mut sub_rng(seed, 11)))
+}
+
+/// What a fitted flight's link does to one message.
+fn fate(rng: &mut StdRng, drop: f64, repeat: f64) -> Fate {
+    let u: f64 = rng.random();
+    if u < drop {
+        Fate::Lost
+    } else if u < drop + repeat {
+        Fate::Repeated
+    } else {
+        Fate::Sent
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Fate {
+    Sent,
+    Lost,
+    /// The previous message's values again, with a new time stamp.
+    Repeated,
+}
+
 pub struct Simulator {
     cfg: SimConfig,
     airframe: Airframe,
@@ -102,6 +134,11 @@ pub struct Simulator {
     armed: bool,
     mode: FlightMode,
     due: Vec<(f64, Stream)>,
+    /// A fitted flight's timing, and the draws of its lost and repeated
+    /// messages (stream 12); `None` for a nominal flight.
+    timing: Option<(TelemetryTiming, StdRng)>,
+    /// What each stream last sent, to repeat it.
+    last_sent: [Option<(Telemetry, Option<ImuSample>)>; Stream::ALL.len()],
 }
 
 impl Simulator {
@@ -112,8 +149,8 @@ impl Simulator {
             AirframeSpec::Random => Airframe::random(&mut sub_rng(seed, 1)),
             AirframeSpec::Given(a) => (**a).clone(),
         };
-        // Stream 10 is the domain's alone: a nominal flight draws nothing.
-        let noise = cfg.domain.noise_scale(&mut sub_rng(seed, 10));
+        // Streams 10-12 are the domain's alone: a nominal flight draws nothing.
+        let (noise, timing) = domain_draws(seed, cfg.domain);
         airframe.vibration_gyro *= noise.gyro;
         airframe.vibration_accel *= noise.accel;
         let mut imu = Imu::new(sub_rng(seed, 3));
@@ -162,7 +199,14 @@ impl Simulator {
             feedback_rng: sub_rng(seed, 8),
             telemetry_rng: sub_rng(seed, 9),
             estimator: AttitudeEstimator::new(sub_rng(seed, 4)),
-            scheduler: Scheduler::new(&cfg.rates, boot_offset_s, sub_rng(seed, 6)),
+            scheduler: Scheduler::with_timing(
+                &cfg.rates,
+                boot_offset_s,
+                sub_rng(seed, 6),
+                timing.as_ref(),
+            ),
+            timing: timing.map(|t| (t, sub_rng(seed, 12))),
+            last_sent: [None; Stream::ALL.len()],
             controller: Controller::new(&airframe),
             air_vel: Vector3::zeros(),
             airframe,
@@ -344,6 +388,18 @@ impl Simulator {
             // Never before now: a send scheduled (with jitter) before the
             // start of the flight goes out at its start.
             let ts = ts.max(tv);
+            let fitted = self.timing.as_mut().and_then(|(timing, rng)| {
+                let t = stream.timing(timing)?;
+                Some(fate(rng, t.drop, t.repeat))
+            });
+            match (fitted, self.last_sent[stream as usize]) {
+                (Some(Fate::Lost), _) => continue,
+                (Some(Fate::Repeated), Some((tm, imu))) => {
+                    sink(ts, message(stream, ts, &tm, imu.as_ref()));
+                    continue;
+                }
+                _ => {}
+            }
             let imu = stream.samples_imu().then(|| {
                 self.imu.sample(
                     &self.airframe,
@@ -354,6 +410,9 @@ impl Simulator {
                     &mut self.telemetry_rng,
                 )
             });
+            if self.timing.is_some() {
+                self.last_sent[stream as usize] = Some((tm, imu));
+            }
             sink(ts, message(stream, ts, &tm, imu.as_ref()));
         }
     }
@@ -374,5 +433,132 @@ impl Simulator {
             Some((what, _)) => Err(SimError::Diverged { t_s: tv, what }),
             None => Ok(()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::domain::StreamTiming;
+    use crate::sim::{Profile, SimDomain};
+    use mavlink::dialects::ardupilotmega::ATTITUDE_DATA;
+
+    fn cfg(seed: u64, domain: SimDomain) -> SimConfig {
+        SimConfig {
+            seed,
+            duration_s: 40.0,
+            profile: Profile::Manual,
+            takeoff: false,
+            landing: false,
+            truth_every: 0,
+            domain,
+            ..SimConfig::default()
+        }
+    }
+
+    fn stream_of(m: &MavMessage) -> Option<Stream> {
+        Some(match m {
+            MavMessage::ATTITUDE(_) => Stream::Attitude,
+            MavMessage::SERVO_OUTPUT_RAW(_) => Stream::ServoOutputRaw,
+            MavMessage::RAW_IMU(_) => Stream::RawImu,
+            MavMessage::SCALED_IMU(_) => Stream::ScaledImu,
+            _ => return None,
+        })
+    }
+
+    fn times(messages: &[(f64, MavMessage)], stream: Stream) -> Vec<f64> {
+        messages
+            .iter()
+            .filter(|(_, m)| stream_of(m) == Some(stream))
+            .map(|(t, _)| *t)
+            .collect()
+    }
+
+    #[test]
+    fn fitted_flights_send_at_their_drawn_rates_and_nominal_ones_at_the_configured() {
+        let mut links = 0;
+        for seed in 30..36 {
+            for domain in [SimDomain::Nominal, SimDomain::Fitted] {
+                let f = fly(cfg(seed, domain)).unwrap();
+                let timing = domain_draws(seed, domain).1;
+                assert_eq!(timing.is_some(), domain == SimDomain::Fitted);
+                links += usize::from(timing.is_some_and(|t| t.link));
+                for stream in [
+                    Stream::Attitude,
+                    Stream::ServoOutputRaw,
+                    Stream::RawImu,
+                    Stream::ScaledImu,
+                ] {
+                    let t = times(&f.messages, stream);
+                    let rate = (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
+                    let (want, drop) = match &timing {
+                        Some(timing) => {
+                            let s = stream.timing(timing).unwrap();
+                            (s.rate_hz, s.drop)
+                        }
+                        None => (25.0, 0.0),
+                    };
+                    // Lost messages take up to 0.5 % off; a 40 s span, the
+                    // end phases up to a period each.
+                    let expected = want * (1.0 - drop);
+                    assert!(
+                        (rate / expected - 1.0).abs() < 0.03,
+                        "seed {seed} {domain} {stream:?}: {rate:.3} Hz, drawn {want:.3}"
+                    );
+                }
+            }
+        }
+        // Some of these seeds fly on a link, and some off one.
+        assert!((1..6).contains(&links), "{links}");
+    }
+
+    #[test]
+    fn lost_and_repeated_messages_come_at_their_odds_with_new_time_stamps() {
+        let seed = 4;
+        let mut sim = Simulator::new(cfg(seed, SimDomain::Fitted)).unwrap();
+        let s = StreamTiming {
+            rate_hz: 20.0,
+            jitter: 0.05,
+            drop: 0.1,
+            repeat: 0.2,
+        };
+        let t = TelemetryTiming {
+            link: false,
+            pwm: s,
+            attitude: s,
+            imu: s,
+        };
+        sim.scheduler =
+            Scheduler::with_timing(&sim.cfg.rates, sim.start_s(), sub_rng(seed, 6), Some(&t));
+        sim.timing = Some((t, sub_rng(seed, 12)));
+        let mut messages = Vec::new();
+        sim.run(sim.start_s() + 60.0, &mut |t, m| messages.push((t, m)))
+            .unwrap();
+        let att: Vec<ATTITUDE_DATA> = messages
+            .iter()
+            .filter_map(|(_, m)| match m {
+                MavMessage::ATTITUDE(a) => Some(a.clone()),
+                _ => None,
+            })
+            .collect();
+        // 1200 scheduled in 60 s, a tenth lost (σ of the count: 10).
+        assert!((1040..=1120).contains(&att.len()), "{}", att.len());
+        // Of those sent, 0.2 / 0.9 repeat the values before them.
+        let repeats = att
+            .windows(2)
+            .filter(|w| (w[0].roll, w[0].pitch, w[0].yaw) == (w[1].roll, w[1].pitch, w[1].yaw))
+            .count();
+        let share = repeats as f64 / att.len() as f64;
+        assert!((share - 0.2 / 0.9).abs() < 0.04, "{share}");
+        // Always with a new time stamp.
+        assert!(att
+            .windows(2)
+            .all(|w| w[1].time_boot_ms > w[0].time_boot_ms));
+        // HEARTBEAT and SYSTEM_TIME keep their rate, and nothing is lost.
+        let heartbeats = messages
+            .iter()
+            .filter(|(_, m)| matches!(m, MavMessage::HEARTBEAT(_)))
+            .count();
+        assert!((59..=61).contains(&heartbeats), "{heartbeats}");
     }
 }
