@@ -245,9 +245,10 @@ mod tests {
         }
         let t = m.finish(None).group(Group::Pwm).copied().unwrap();
         assert_eq!(t.intervals, 199);
-        assert!((t.rate_hz - 25.0).abs() < 1e-9, "{t:?}");
-        assert!((t.period_s - 0.04).abs() < 1e-9, "{t:?}");
-        assert!(t.jitter_s < 1e-9, "{t:?}");
+        // Intervals are kept as f32: exact to 1e-7 of themselves.
+        assert!((t.rate_hz - 25.0).abs() < 1e-5, "{t:?}");
+        assert!((t.period_s - 0.04).abs() < 1e-8, "{t:?}");
+        assert!(t.jitter_s < 1e-8, "{t:?}");
         assert_eq!((t.drops, t.duplicates, t.repeats), (0.0, 0.0, 0.0));
         // The other groups had nothing.
         assert!(m.finish(None).group(Group::Gyro).is_none());

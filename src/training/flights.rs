@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use mavlink::MavHeader;
 
-use crate::logs::import::{self, ImportConfig};
+use crate::logs::import::{self, ImportConfig, ImportReport};
 use crate::series::FlightSeries;
 use crate::sim::{self, Profile, SimConfig, SimDomain};
 
@@ -23,10 +23,42 @@ pub struct SimBatch {
     pub domain: SimDomain,
 }
 
+impl SimBatch {
+    /// The flights' configurations, in seed order.
+    pub fn configs(&self) -> impl Iterator<Item = SimConfig> + '_ {
+        self.seeds.clone().enumerate().map(|(i, seed)| SimConfig {
+            seed,
+            duration_s: self.duration_s,
+            profile: self.profiles[i % self.profiles.len()],
+            // Half the flights start on the ground: the daemon sees take-offs too.
+            takeoff: seed % 2 == 0,
+            landing: false,
+            domain: self.domain,
+            ..SimConfig::default()
+        })
+    }
+
+    /// The import configuration of its series (the batch's tick rate).
+    pub fn import_config(&self) -> ImportConfig {
+        let mut import_cfg = ImportConfig::default();
+        import_cfg.resample.rate_hz = self.rate_hz;
+        import_cfg
+    }
+}
+
 /// Fly one simulated flight and turn its MAVLink into the 16-variable series.
 /// Ticks while the vehicle is disarmed are marked invalid: the daemon does not
 /// diagnose a parked vehicle, so no window should be made of them.
 pub fn simulate(cfg: SimConfig, import_cfg: &ImportConfig) -> Result<FlightSeries> {
+    Ok(simulate_with_report(cfg, import_cfg)?.0)
+}
+
+/// [`simulate`], with the import's report of the flight's telemetry (its
+/// streams' timing, among the rest).
+pub fn simulate_with_report(
+    cfg: SimConfig,
+    import_cfg: &ImportConfig,
+) -> Result<(FlightSeries, ImportReport)> {
     let seed = cfg.seed;
     let flight = sim::fly(cfg).with_context(|| format!("simulating flight seed {seed}"))?;
     let header = MavHeader {
@@ -35,7 +67,7 @@ pub fn simulate(cfg: SimConfig, import_cfg: &ImportConfig) -> Result<FlightSerie
         sequence: 0,
     };
     let messages = flight.messages.iter().map(|(_, m)| (header, m.clone()));
-    let (mut series, _) = import::series_from_messages(messages, import_cfg)
+    let (mut series, report) = import::series_from_messages(messages, import_cfg)
         .with_context(|| format!("extracting the telemetry of simulated flight seed {seed}"))?;
     series.source = flight.source.clone();
     // Truth is time-ordered; walk it beside the ticks.
@@ -49,27 +81,16 @@ pub fn simulate(cfg: SimConfig, import_cfg: &ImportConfig) -> Result<FlightSerie
             series.valid[i] = false;
         }
     }
-    Ok(series)
+    Ok((series, report))
 }
 
 /// A batch of simulated flights, in seed order.
 pub fn simulate_batch(batch: &SimBatch, progress: bool) -> Result<Vec<FlightSeries>> {
-    let mut import_cfg = ImportConfig::default();
-    import_cfg.resample.rate_hz = batch.rate_hz;
+    let import_cfg = batch.import_config();
     let bar = progress
         .then(|| crate::training::progress::bar(batch.seeds.clone().count() as u64, "simulating"));
     let mut out = Vec::new();
-    for (i, seed) in batch.seeds.clone().enumerate() {
-        let cfg = SimConfig {
-            seed,
-            duration_s: batch.duration_s,
-            profile: batch.profiles[i % batch.profiles.len()],
-            // Half the flights start on the ground: the daemon sees take-offs too.
-            takeoff: seed % 2 == 0,
-            landing: false,
-            domain: batch.domain,
-            ..SimConfig::default()
-        };
+    for cfg in batch.configs() {
         out.push(simulate(cfg, &import_cfg)?);
         if let Some(b) = &bar {
             b.inc(1);
