@@ -129,8 +129,9 @@ impl ModelMeta {
 
     /// Each variable's normalised value of the raw 0, computed exactly as
     /// [`Self::preprocess`] computes it, so that a dead output equals it bit
-    /// for bit (the zero indicator of `config.stuck_zero`). Yaw's is NaN:
-    /// the network sees yaw relative to the window, where 0 means nothing.
+    /// for bit (the zero indicator of `config.stuck_zero`). Yaw's is NaN when
+    /// yaw is taken relative to the window (`yaw_relative`), where 0 means
+    /// nothing.
     pub fn zero_levels(&self) -> [f32; N_VARS] {
         std::array::from_fn(|k| {
             if k == Var::Yaw.index() && self.yaw_relative {
