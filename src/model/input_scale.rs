@@ -11,6 +11,7 @@
 //! streaming runner are unchanged ([`fold`]).
 
 use std::collections::HashMap;
+use std::sync::MutexGuard;
 
 use candle_core::{bail, Result, Tensor};
 use candle_nn::{Module, VarMap};
@@ -100,12 +101,18 @@ pub fn fold(tensors: &mut HashMap<String, Tensor>, scale: &[f32], invert: bool) 
     Ok(())
 }
 
-/// The tensors of `varmap` as a map (copies of the current values).
-pub fn snapshot(varmap: &VarMap) -> Result<HashMap<String, Tensor>> {
-    let data = varmap
+/// The variables of `varmap`, locked: a poisoned lock is an error, not a
+/// panic.
+pub fn lock_vars(varmap: &VarMap) -> Result<MutexGuard<'_, HashMap<String, candle_core::Var>>> {
+    varmap
         .data()
         .lock()
-        .map_err(|_| candle_core::Error::Msg("VarMap lock poisoned".into()))?;
+        .map_err(|_| candle_core::Error::Msg("VarMap lock poisoned".into()))
+}
+
+/// The tensors of `varmap` as a map (copies of the current values).
+pub fn snapshot(varmap: &VarMap) -> Result<HashMap<String, Tensor>> {
+    let data = lock_vars(varmap)?;
     data.iter()
         .map(|(k, v)| Ok((k.clone(), v.as_tensor().copy()?)))
         .collect()
@@ -115,10 +122,7 @@ pub fn snapshot(varmap: &VarMap) -> Result<HashMap<String, Tensor>> {
 pub fn varmap_of(tensors: HashMap<String, Tensor>) -> Result<VarMap> {
     let vm = VarMap::new();
     {
-        let mut data = vm
-            .data()
-            .lock()
-            .map_err(|_| candle_core::Error::Msg("VarMap lock poisoned".into()))?;
+        let mut data = lock_vars(&vm)?;
         for (k, t) in tensors {
             data.insert(k, candle_core::Var::from_tensor(&t)?);
         }
@@ -128,10 +132,7 @@ pub fn varmap_of(tensors: HashMap<String, Tensor>) -> Result<VarMap> {
 
 /// Sets every variable of `varmap` found in `tensors` to its value there.
 pub fn assign(varmap: &VarMap, tensors: &HashMap<String, Tensor>) -> Result<()> {
-    let data = varmap
-        .data()
-        .lock()
-        .map_err(|_| candle_core::Error::Msg("VarMap lock poisoned".into()))?;
+    let data = lock_vars(varmap)?;
     for (name, var) in data.iter() {
         if let Some(t) = tensors.get(name) {
             var.set(t)?;

@@ -10,10 +10,7 @@ use candle_nn::VarMap;
 /// Replaces each `[R]` tensor of `tensors` that `varmap` holds as `[R, N]`
 /// with its values repeated over the N nodes. Returns how many it spread.
 pub fn spread(varmap: &VarMap, tensors: &mut HashMap<String, Tensor>) -> Result<usize> {
-    let data = varmap
-        .data()
-        .lock()
-        .map_err(|_| candle_core::Error::Msg("VarMap lock poisoned".into()))?;
+    let data = super::input_scale::lock_vars(varmap)?;
     let mut spread = 0;
     for (name, var) in data.iter() {
         let Some(t) = tensors.get(name) else { continue };

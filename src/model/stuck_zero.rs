@@ -14,10 +14,7 @@ use super::input_scale::READERS;
 /// `tensors` that read the difference layer and that `varmap` holds wider.
 /// Returns how many it widened.
 pub fn widen(varmap: &VarMap, tensors: &mut HashMap<String, Tensor>) -> Result<usize> {
-    let data = varmap
-        .data()
-        .lock()
-        .map_err(|_| candle_core::Error::Msg("VarMap lock poisoned".into()))?;
+    let data = super::input_scale::lock_vars(varmap)?;
     let mut widened = 0;
     for (name, axis) in READERS {
         let (Some(t), Some(var)) = (tensors.get(name), data.get(name)) else {

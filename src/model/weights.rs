@@ -373,10 +373,7 @@ pub fn expected_tensors_of(
             ArchNet::new(spec, config, vb)?;
         }
     }
-    let data = vm
-        .data()
-        .lock()
-        .map_err(|_| candle_core::Error::Msg("VarMap lock poisoned".into()))?;
+    let data = super::input_scale::lock_vars(&vm)?;
     Ok(data
         .iter()
         .map(|(k, v)| (k.clone(), v.dims().to_vec()))
@@ -420,10 +417,7 @@ pub fn save(varmap: &VarMap, meta: &ModelMeta, path: impl AsRef<Path>) -> Result
     meta.check()?;
     let mut tensors: BTreeMap<String, (Vec<usize>, Vec<u8>)> = BTreeMap::new();
     {
-        let data = varmap
-            .data()
-            .lock()
-            .map_err(|_| candle_core::Error::Msg("VarMap lock poisoned".into()))?;
+        let data = super::input_scale::lock_vars(varmap)?;
         for (name, var) in data.iter() {
             let values = var
                 .as_tensor()
