@@ -224,11 +224,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         Some(path) => {
             let (meta, _) =
                 model::weights::load(path).with_context(|| format!("--init {}", path.display()))?;
-            ModelConfig {
-                node_bias: meta.config.node_bias || args.node_bias,
-                stuck_zero: meta.config.stuck_zero || args.stuck_zero,
-                ..meta.config
-            }
+            meta.config.with_additions(args.node_bias, args.stuck_zero)
         }
         None => ModelConfig {
             use_graph: !args.no_graph,

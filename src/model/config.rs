@@ -99,6 +99,18 @@ impl Default for ModelConfig {
 }
 
 impl ModelConfig {
+    /// This configuration with the additions a model may gain when it
+    /// starts from a file without them (`train --init`): per-node biases and
+    /// the stuck and zero channels, each on where the file has it or where
+    /// `node_bias` / `stuck_zero` asks for it.
+    pub fn with_additions(&self, node_bias: bool, stuck_zero: bool) -> ModelConfig {
+        ModelConfig {
+            node_bias: self.node_bias || node_bias,
+            stuck_zero: self.stuck_zero || stuck_zero,
+            ..self.clone()
+        }
+    }
+
     /// Nodes given their own gated-convolution biases (see `node_bias`).
     pub fn bias_nodes(&self) -> Option<usize> {
         self.node_bias.then_some(self.n_vars)

@@ -327,11 +327,9 @@ pub fn train_windows(
         Some((from, _)) => {
             // A file without per-node biases or the indicator channels may
             // start a model with them.
-            let from_cfg = ModelConfig {
-                node_bias: from.config.node_bias || model_cfg.node_bias,
-                stuck_zero: from.config.stuck_zero || model_cfg.stuck_zero,
-                ..from.config.clone()
-            };
+            let from_cfg = from
+                .config
+                .with_additions(model_cfg.node_bias, model_cfg.stuck_zero);
             anyhow::ensure!(
                 from_cfg == *model_cfg && (from.rate_hz - rate_hz).abs() < 1e-9,
                 "the initial model is {:?} at {} Hz; training asked for {:?} at {rate_hz} Hz",
