@@ -113,7 +113,7 @@ impl StreamingStdgcn {
             diff_order,
             raw: (diff_order > 0).then(|| ColumnRing::new(diff_order, N)),
             z: vec![0.0; (diff_order + 1) * N],
-            zero_levels: (diff_order > 0 && cfg.stuck_zero).then(|| meta.zero_levels()),
+            zero_levels: cfg.stuck_zero.then(|| meta.zero_levels()),
             input: vec![0.0; cfg.input_channels() * N],
             blocks,
             head,
