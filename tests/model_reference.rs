@@ -271,6 +271,22 @@ fn stuck_zero_channels_match_numpy() {
     );
 }
 
+/// The edge-mix channels over the difference and indicator channels: the
+/// reference masks the weights with Â's pattern itself.
+#[test]
+fn edge_mix_channels_match_numpy() {
+    check(
+        "edge-mix",
+        ModelConfig {
+            temporal_padding: TemporalPadding::Valid,
+            stuck_zero: true,
+            edge_mix: 3,
+            ..Default::default()
+        },
+        60,
+    );
+}
+
 #[test]
 fn ablation_without_difference_layer_matches_numpy() {
     check(

@@ -259,6 +259,34 @@ fn stuck_zero_channels_stream_exactly() {
     assert!(worst.moved > 1e-3, "{worst:?}");
 }
 
+/// The edge-mix channels, over the indicators and a yaw that turns through
+/// the windows (its level, relative to each window's first sample, must
+/// not reach the edge mix either). The weights reading the edge channels
+/// are random, so a runner that skipped or misplaced them would differ.
+#[test]
+fn edge_mix_channels_stream_exactly() {
+    let cfg = valid(ModelConfig {
+        stuck_zero: true,
+        node_bias: true,
+        edge_mix: 3,
+        ..Default::default()
+    });
+    let (_vm, d) = random_model(&cfg, 9);
+    let mut samples = flight(d.window() + 120, 109);
+    let yaw = Var::Yaw.index();
+    for (t, s) in samples.iter_mut().enumerate() {
+        s[yaw] += 0.02 * t as f32;
+        if (50..90).contains(&t) {
+            s[Var::Az.index()] = 0.0;
+        }
+    }
+    let mut s = StreamingStdgcn::new(&d).unwrap();
+    let mut worst = Worst::default();
+    stream_and_compare(&d, &mut s, &samples, 10, &mut worst);
+    eprintln!("edge-mix: {worst:?}");
+    assert!(worst.moved > 1e-3, "{worst:?}");
+}
+
 #[test]
 fn without_difference_layer_streams_exactly() {
     check_model(

@@ -160,6 +160,14 @@ pub struct TrainArgs {
     /// them, their weights start at zero (the file's function is kept).
     #[arg(long)]
     pub stuck_zero: bool,
+    /// M learned per-edge input channels per node (config.edge_mix): linear
+    /// combinations of the difference channels at a node and its graph
+    /// neighbours, so a layer can see the residual between two tied
+    /// variables. With --init of a file without them, the weights that read
+    /// them start at zero (the file's function is kept); a file's own
+    /// channels are kept as they are.
+    #[arg(long, default_value_t = 0, value_name = "M")]
+    pub edge_mix: usize,
     /// Fit softmax temperatures on the validation flights and fold them
     /// into the model.
     #[arg(long)]
@@ -193,6 +201,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
             ("--no-difference", args.no_difference),
             ("--node-bias", args.node_bias),
             ("--stuck-zero", args.stuck_zero),
+            ("--edge-mix", args.edge_mix > 0),
         ];
         if let Some((flag, _)) = stdgcn_only.iter().find(|(_, on)| *on) {
             bail!(
@@ -224,7 +233,8 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
         Some(path) => {
             let (meta, _) =
                 model::weights::load(path).with_context(|| format!("--init {}", path.display()))?;
-            meta.config.with_additions(args.node_bias, args.stuck_zero)
+            meta.config
+                .with_additions(args.node_bias, args.stuck_zero, args.edge_mix)
         }
         None => ModelConfig {
             use_graph: !args.no_graph,
@@ -236,6 +246,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
             node_classes: args.node_loss > 0.0,
             node_bias: args.node_bias,
             stuck_zero: args.stuck_zero,
+            edge_mix: args.edge_mix,
             ..ModelConfig::default()
         },
     };

@@ -74,6 +74,13 @@ pub struct ModelConfig {
     /// Off in files written before it existed.
     #[serde(default)]
     pub stuck_zero: bool,
+    /// Learned per-edge channels after the difference layer's (see
+    /// [`super::edge_mix`]): this many per node, each a linear combination
+    /// of the difference channels at the node and its graph neighbours at
+    /// the same tick, so that a layer can form a residual between two tied
+    /// variables. 0 (off) in files written before it existed.
+    #[serde(default)]
+    pub edge_mix: usize,
 }
 
 impl Default for ModelConfig {
@@ -94,6 +101,7 @@ impl Default for ModelConfig {
             node_classes: false,
             node_bias: false,
             stuck_zero: false,
+            edge_mix: 0,
         }
     }
 }
@@ -102,11 +110,22 @@ impl ModelConfig {
     /// This configuration with the additions a model may gain when it
     /// starts from a file without them (`train --init`): per-node biases and
     /// the stuck and zero channels, each on where the file has it or where
-    /// `node_bias` / `stuck_zero` asks for it.
-    pub fn with_additions(&self, node_bias: bool, stuck_zero: bool) -> ModelConfig {
+    /// `node_bias` / `stuck_zero` asks for it; and `edge_mix` channels where
+    /// the file has none.
+    pub fn with_additions(
+        &self,
+        node_bias: bool,
+        stuck_zero: bool,
+        edge_mix: usize,
+    ) -> ModelConfig {
         ModelConfig {
             node_bias: self.node_bias || node_bias,
             stuck_zero: self.stuck_zero || stuck_zero,
+            edge_mix: if self.edge_mix == 0 {
+                edge_mix
+            } else {
+                self.edge_mix
+            },
             ..self.clone()
         }
     }
@@ -116,14 +135,20 @@ impl ModelConfig {
         self.node_bias.then_some(self.n_vars)
     }
 
-    /// Channels entering the first STGCM: the difference orders, then the
-    /// stuck and zero indicators (see `stuck_zero`).
-    pub fn input_channels(&self) -> usize {
+    /// Channels out of the difference layer: the orders, then the stuck
+    /// and zero indicators (see `stuck_zero`); 1 without the layer.
+    pub fn difference_channels(&self) -> usize {
         if self.use_difference {
             self.diff_order + 1 + if self.stuck_zero { 2 } else { 0 }
         } else {
             1
         }
+    }
+
+    /// Channels entering the first STGCM: the difference layer's, then the
+    /// edge-mix channels (see `edge_mix`).
+    pub fn input_channels(&self) -> usize {
+        self.difference_channels() + self.edge_mix
     }
 
     /// Time columns after the difference layer.
@@ -273,5 +298,19 @@ mod tests {
         };
         assert_eq!(c.validate(), Ok(()));
         assert_eq!(c.input_channels(), 7);
+    }
+
+    #[test]
+    fn edge_mix_channels_follow_the_difference_layer() {
+        let c = ModelConfig {
+            stuck_zero: true,
+            edge_mix: 4,
+            ..Default::default()
+        };
+        assert_eq!((c.difference_channels(), c.input_channels()), (7, 11));
+        let file = ModelConfig::default();
+        assert_eq!(file.with_additions(false, true, 4), c);
+        // A file's own edge channels are kept: --edge-mix does not resize them.
+        assert_eq!(c.with_additions(false, false, 8).edge_mix, 4);
     }
 }

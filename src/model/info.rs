@@ -17,6 +17,12 @@ pub fn parameter_count(cfg: &ModelConfig) -> usize {
     // Bias entries per gated-convolution output row.
     let nb = cfg.bias_nodes().unwrap_or(1);
     let mut total = 0;
+    if cfg.edge_mix > 0 {
+        // The whole [C·N, M·N] matrix is a tensor, though only the entries on
+        // the graph's pattern are ever used (and move).
+        let (c, m, n) = (cfg.difference_channels(), cfg.edge_mix, cfg.n_vars);
+        total += c * n * m * n + m * n;
+    }
     let mut c_in = cfg.input_channels();
     for &c in &cfg.channels {
         total += 2 * c * c_in * k + 2 * c * nb; // temporal1
@@ -50,6 +56,14 @@ pub fn multiply_adds(cfg: &ModelConfig) -> Vec<(String, u64)> {
     let shrink = cfg.conv_shrink() as u64;
     let mut stages = Vec::new();
     let mut t = cfg.time_after_difference() as u64;
+    if cfg.edge_mix > 0 {
+        // One product per (output channel, input channel, entry of A + I).
+        let pattern =
+            crate::graph::AssociationGraph::for_model(cfg.use_graph).adjacency_with_self_loops();
+        let entries = pattern.iter().filter(|a| **a != 0.0).count() as u64;
+        let (c, m) = (cfg.difference_channels() as u64, cfg.edge_mix as u64);
+        stages.push(("edge_mix".into(), m * c * entries * t));
+    }
     let mut c_in = cfg.input_channels() as u64;
     for (i, &c) in cfg.channels.iter().enumerate() {
         let c = c as u64;
@@ -249,6 +263,11 @@ mod tests {
             ModelConfig {
                 node_bias: true,
                 node_classes: true,
+                ..Default::default()
+            },
+            ModelConfig {
+                stuck_zero: true,
+                edge_mix: 4,
                 ..Default::default()
             },
         ] {

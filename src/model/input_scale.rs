@@ -61,6 +61,9 @@ pub fn measure(net: &Stdgcn, x: &Tensor) -> Result<Option<Vec<f32>>> {
         let rms = ((sq / count as f64).sqrt() as f32).max(RMS_FLOOR);
         scale.push(1.0 / rms);
     }
+    // The edge-mix channels are learned combinations: their scale is the
+    // layer's to learn.
+    scale.resize(net.config().input_channels(), 1.0);
     Ok(Some(scale))
 }
 

@@ -28,6 +28,7 @@ pub mod classifier;
 pub mod config;
 pub mod diagnoser;
 pub mod difference;
+pub mod edge_mix;
 pub mod engine;
 pub mod engine_config;
 pub mod error;

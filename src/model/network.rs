@@ -6,6 +6,7 @@ use candle_nn::{Module, VarBuilder};
 
 use super::config::ModelConfig;
 use super::difference::Difference;
+use super::edge_mix::EdgeMix;
 use super::head::Head;
 use super::stgcm::Stgcm;
 use super::Tap;
@@ -23,6 +24,7 @@ pub fn a_hat(use_graph: bool, device: &Device) -> Result<Tensor> {
 }
 
 /// The network. Tensor names (under the `VarBuilder` it was built from):
+/// `edge_mix.*` (with `config.edge_mix`),
 /// `stgcm{1,2,..}.{temporal1,graph,temporal2,bn,residual}.*` and
 /// `head.{temporal,fc1,fc2,node}.*`.
 #[derive(Debug, Clone)]
@@ -30,9 +32,12 @@ pub struct Stdgcn {
     config: ModelConfig,
     a_hat: Tensor,
     pub(crate) difference: Option<Difference>,
-    /// `[1, C_in, 1, N]` ones with zero on yaw's order-0 channel, when
-    /// `yaw_level` is off.
+    /// `[1, C_diff, 1, N]` ones with zero on yaw's order-0 channel, when
+    /// `yaw_level` is off. Applied before the edge mix, which so never sees
+    /// yaw's level either.
     pub(crate) yaw_mask: Option<Tensor>,
+    /// The learned per-edge channels, appended to the difference layer's.
+    pub(crate) edge_mix: Option<EdgeMix>,
     pub(crate) blocks: Vec<Stgcm>,
     pub(crate) head: Head,
     /// Training only: `[1, C_in, 1, 1]` factors on the difference orders,
@@ -80,7 +85,7 @@ impl Stdgcn {
         let yaw_mask = if config.yaw_level {
             None
         } else {
-            let c = config.input_channels();
+            let c = config.difference_channels();
             let mut m = vec![1f32; c * config.n_vars];
             m[crate::variables::Var::Yaw.index()] = 0.0;
             Some(Tensor::from_vec(
@@ -88,6 +93,15 @@ impl Stdgcn {
                 (1, c, 1, config.n_vars),
                 a_hat.device(),
             )?)
+        };
+        let edge_mix = match config.edge_mix {
+            0 => None,
+            m => Some(EdgeMix::new(
+                config.difference_channels(),
+                m,
+                &a_hat,
+                vb.pp("edge_mix"),
+            )?),
         };
         let mut blocks = Vec::with_capacity(config.channels.len());
         let mut c_in = config.input_channels();
@@ -120,6 +134,7 @@ impl Stdgcn {
             a_hat,
             difference,
             yaw_mask,
+            edge_mix,
             blocks,
             head,
             input_scale: None,
@@ -194,6 +209,11 @@ impl Stdgcn {
         self.difference.as_ref()
     }
 
+    /// The per-edge channels, if the configuration has them.
+    pub fn edge_mix(&self) -> Option<&EdgeMix> {
+        self.edge_mix.as_ref()
+    }
+
     /// The STGCMs in order.
     pub fn blocks(&self) -> &[Stgcm] {
         &self.blocks
@@ -236,6 +256,11 @@ impl Stdgcn {
         if let Some(mask) = &self.yaw_mask {
             h = h.broadcast_mul(mask)?;
         }
+        if let Some(e) = &self.edge_mix {
+            let mixed = e.forward(&h)?;
+            tap("edge_mix", &mixed);
+            h = Tensor::cat(&[&h, &mixed], 1)?;
+        }
         if let Some(scale) = &self.input_scale {
             h = h.broadcast_mul(scale)?;
         }
@@ -276,10 +301,18 @@ mod tests {
     #[test]
     fn yaw_level_off_ignores_a_yaw_offset() {
         let dev = Device::Cpu;
-        for (use_difference, yaw_level) in [(true, false), (false, false), (true, true)] {
+        let cases = [
+            (true, false, 0),
+            (false, false, 0),
+            (true, false, 3),
+            (true, true, 0),
+            (true, true, 3),
+        ];
+        for (use_difference, yaw_level, edge_mix) in cases {
             let cfg = ModelConfig {
                 use_difference,
                 yaw_level,
+                edge_mix,
                 ..Default::default()
             };
             let model = random_model(&cfg);
@@ -309,10 +342,11 @@ mod tests {
     #[test]
     fn valid_stages_slide_with_the_window() {
         let dev = Device::Cpu;
-        for use_difference in [true, false] {
+        for (use_difference, edge_mix) in [(true, 0), (false, 0), (true, 2)] {
             let cfg = ModelConfig {
                 temporal_padding: TemporalPadding::Valid,
                 use_difference,
+                edge_mix,
                 ..Default::default()
             };
             let model = random_model(&cfg);

@@ -60,8 +60,13 @@ pub struct StreamingStdgcn {
     /// (see `ModelMeta::zero_levels`).
     zero_levels: Option<[f32; N]>,
     /// The newest input column of the first STGCM, `[C_in][N]`: orders
-    /// 0..=D, then (with `stuck_zero`) the stuck and zero indicators.
+    /// 0..=D, then (with `stuck_zero`) the stuck and zero indicators, then
+    /// (with `edge_mix`) the edge-mix channels.
     input: Vec<f32>,
+    /// Channels of `input` the difference layer gives (the rest are the
+    /// edge mix's).
+    diff_channels: usize,
+    edge_mix: Option<EdgeStage>,
     blocks: Vec<BlockStage>,
     head: HeadStage,
     samples: usize,
@@ -115,6 +120,8 @@ impl StreamingStdgcn {
             z: vec![0.0; (diff_order + 1) * N],
             zero_levels: cfg.stuck_zero.then(|| meta.zero_levels()),
             input: vec![0.0; cfg.input_channels() * N],
+            diff_channels: cfg.difference_channels(),
+            edge_mix: model.edge_mix().map(EdgeStage::new).transpose()?,
             blocks,
             head,
             samples: 0,
@@ -244,54 +251,35 @@ impl StreamingStdgcn {
             }
         }
         let d = self.diff_order;
-        let Some(raw) = &self.raw else {
-            for k in 0..N {
-                self.input[k] = normalise(sample, k);
-            }
-            if self.zero_yaw_level {
-                self.input[yaw] = 0.0;
-            }
-            return Ok(true);
-        };
-        if raw.len() < d {
-            return Ok(false);
-        }
-        // z rows 0..=d: the normalised samples t − d ..= t (this window's
-        // offset for all of them, as the batch forward has it).
-        let z = &mut self.z;
-        for i in 0..=d {
-            for k in 0..N {
-                z[i * N + k] = if i < d {
-                    let held: &Sample = raw.column(i).try_into().expect("N floats a column");
-                    normalise(held, k)
-                } else {
-                    normalise(sample, k)
-                };
+        if let Some(raw) = &self.raw {
+            if raw.len() < d {
+                return Ok(false);
             }
         }
-        // Successive differences in place, as the batch layer computes them:
-        // after pass k, rows k..=d hold Δᵏ; row d (the newest) is the output.
-        for k in 0..=d {
-            if k > 0 {
-                for i in (k..=d).rev() {
-                    for n in 0..N {
-                        z[i * N + n] -= z[(i - 1) * N + n];
-                    }
+        match &self.raw {
+            None => {
+                for k in 0..N {
+                    self.input[k] = normalise(sample, k);
                 }
             }
-            self.input[k * N..(k + 1) * N].copy_from_slice(&z[d * N..(d + 1) * N]);
-        }
-        if let Some(levels) = &self.zero_levels {
-            // Exact comparisons, as the batch layer makes them: Δ¹ of the
-            // newest sample is 0, the newest sample is the raw 0.
-            let indicator = |on: bool| if on { 1.0 } else { 0.0 };
-            for (k, &level) in levels.iter().enumerate() {
-                self.input[(d + 1) * N + k] = indicator(self.input[N + k] == 0.0);
-                self.input[(d + 2) * N + k] = indicator(self.input[k] == level);
-            }
+            Some(raw) => difference_column(
+                DiffScratch {
+                    z: &mut self.z,
+                    input: &mut self.input,
+                    zero_levels: self.zero_levels.as_ref(),
+                    order: d,
+                },
+                raw,
+                sample,
+                normalise,
+            ),
         }
         if self.zero_yaw_level {
             self.input[yaw] = 0.0;
+        }
+        if let Some(e) = &self.edge_mix {
+            let (diff, mixed) = self.input.split_at_mut(self.diff_channels * N);
+            e.push(self.isa, diff, mixed);
         }
         if let Some(i) = self.input.iter().position(|v| !v.is_finite()) {
             let k = i % N;
@@ -303,6 +291,88 @@ impl StreamingStdgcn {
             });
         }
         Ok(true)
+    }
+}
+
+/// What [`difference_column`] writes to.
+struct DiffScratch<'a> {
+    /// `[D + 1][N]` scratch.
+    z: &'a mut [f32],
+    /// The input column; its first difference-channel rows are written.
+    input: &'a mut [f32],
+    zero_levels: Option<&'a [f32; N]>,
+    order: usize,
+}
+
+/// The difference layer's channels at the new sample (orders 0..=D, then
+/// the indicators); `raw` holds the D samples before it.
+fn difference_column(
+    out: DiffScratch<'_>,
+    raw: &ColumnRing,
+    sample: &Sample,
+    normalise: impl Fn(&Sample, usize) -> f32,
+) {
+    let DiffScratch {
+        z,
+        input,
+        zero_levels,
+        order: d,
+    } = out;
+    // z rows 0..=d: the normalised samples t − d ..= t (this window's
+    // offset for all of them, as the batch forward has it).
+    for i in 0..=d {
+        for k in 0..N {
+            z[i * N + k] = if i < d {
+                let held: &Sample = raw.column(i).try_into().expect("N floats a column");
+                normalise(held, k)
+            } else {
+                normalise(sample, k)
+            };
+        }
+    }
+    // Successive differences in place, as the batch layer computes them:
+    // after pass k, rows k..=d hold Δᵏ; row d (the newest) is the output.
+    for k in 0..=d {
+        if k > 0 {
+            for i in (k..=d).rev() {
+                for n in 0..N {
+                    z[i * N + n] -= z[(i - 1) * N + n];
+                }
+            }
+        }
+        input[k * N..(k + 1) * N].copy_from_slice(&z[d * N..(d + 1) * N]);
+    }
+    if let Some(levels) = zero_levels {
+        // Exact comparisons, as the batch layer makes them: Δ¹ of the
+        // newest sample is 0, the newest sample is the raw 0.
+        let indicator = |on: bool| if on { 1.0 } else { 0.0 };
+        for (k, &level) in levels.iter().enumerate() {
+            input[(d + 1) * N + k] = indicator(input[N + k] == 0.0);
+            input[(d + 2) * N + k] = indicator(input[k] == level);
+        }
+    }
+}
+
+/// The edge mix of one column: `[M·N] = b + [C·N] · (W ⊙ mask)`.
+#[derive(Debug, Clone)]
+struct EdgeStage {
+    /// `[C·N][M·N]`, the mask applied.
+    weight: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+impl EdgeStage {
+    fn new(e: &super::edge_mix::EdgeMix) -> Result<Self, StreamError> {
+        Ok(EdgeStage {
+            weight: values(&e.masked_weight()?)?,
+            bias: values(&e.bias)?,
+        })
+    }
+
+    fn push(&self, isa: Isa, input: &[f32], out: &mut [f32]) {
+        out.copy_from_slice(&self.bias);
+        let cols = self.bias.len();
+        matmul_acc(isa, out, input, &self.weight, 1, input.len(), cols);
     }
 }
 

@@ -327,9 +327,11 @@ pub fn train_windows(
         Some((from, _)) => {
             // A file without per-node biases or the indicator channels may
             // start a model with them.
-            let from_cfg = from
-                .config
-                .with_additions(model_cfg.node_bias, model_cfg.stuck_zero);
+            let from_cfg = from.config.with_additions(
+                model_cfg.node_bias,
+                model_cfg.stuck_zero,
+                model_cfg.edge_mix,
+            );
             anyhow::ensure!(
                 from_cfg == *model_cfg && (from.rate_hz - rate_hz).abs() < 1e-9,
                 "the initial model is {:?} at {} Hz; training asked for {:?} at {rate_hz} Hz",
@@ -366,9 +368,21 @@ pub fn train_windows(
             let n = model::node_bias::spread(&varmap, &mut tensors)?;
             tracing::info!("{n} gated-convolution biases spread to every node");
         }
-        if model_cfg.stuck_zero && !from.config.stuck_zero {
+        // New channels are appended: the file's must all come first.
+        anyhow::ensure!(
+            from.config.edge_mix == 0
+                || from.config.difference_channels() == model_cfg.difference_channels(),
+            "the initial model has edge-mix channels over {} difference channels; \
+             the stuck and zero channels cannot be added under them",
+            from.config.difference_channels()
+        );
+        if model_cfg.edge_mix > 0 && from.config.edge_mix == 0 {
+            let n = model::edge_mix::adopt_fresh(&varmap, &mut tensors)?;
+            tracing::info!("{n} edge-mix tensors start fresh");
+        }
+        if model_cfg.input_channels() != from.config.input_channels() {
             let n = model::stuck_zero::widen(&varmap, &mut tensors)?;
-            tracing::info!("{n} input weights widened to the stuck and zero channels");
+            tracing::info!("{n} input weights widened to the new input channels");
         }
         for name in varmap.data().lock().expect("varmap lock").keys() {
             anyhow::ensure!(

@@ -119,6 +119,17 @@ def batch_norm_eval(x, p, prefix):
     return (x - mean) / np.sqrt(var + BN_EPS) * per_channel("weight") + per_channel("bias")
 
 
+def edge_mix(h, p, a_hat):
+    """The per-edge channels: e[b,m,t,i] = bias[m,i] + sum over input
+    channels c and nodes j with a_hat[i,j] != 0 of W[c,j,m,i] h[b,c,t,j]."""
+    b, c, t, n = h.shape
+    w = p["edge_mix.weight"].reshape(c, n, -1, n)  # [C, N_j, M, N_i]
+    m = w.shape[2]
+    w = w * (a_hat != 0).T[None, :, None, :]
+    e = np.einsum("bctj,cjmi->bmti", h, w)
+    return e + p["edge_mix.bias"].reshape(m, n)[None, :, None, :]
+
+
 def stgcm(x, p, prefix, a_hat, valid):
     h = gated_conv(x, p[f"{prefix}.temporal1.weight"], p[f"{prefix}.temporal1.bias"], valid)
     h = graph_conv(h, p[f"{prefix}.graph.weight"], p[f"{prefix}.graph.bias"], a_hat)
@@ -143,6 +154,8 @@ def forward(x, p, cfg, a_hat, yaw, raw):
         # The network sees yaw only through its differences.
         h = h.copy()
         h[:, 0, :, yaw] = 0.0
+    if cfg.get("edge_mix", 0):
+        h = np.concatenate([h, edge_mix(h, p, a_hat)], axis=1)
     for i in range(len(cfg["channels"])):
         h = stgcm(h, p, f"stgcm{i + 1}", a_hat, valid)
     h = gated_conv(h, p["head.temporal.weight"], p["head.temporal.bias"], valid)
