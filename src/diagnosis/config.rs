@@ -13,7 +13,9 @@ pub struct DecisionConfig {
     pub raise_ticks: u32,
     /// A tick votes healthy when P(healthy) reaches this.
     pub clear_threshold: f32,
-    /// Consecutive healthy ticks before a raised fault clears.
+    /// Consecutive healthy ticks before a raised fault clears; also the
+    /// consecutive ticks without a fault vote after which a full window is
+    /// HEALTHY ("no fault found") from WARMUP, STALE or IDLE.
     pub clear_ticks: u32,
     /// Seconds without a needed telemetry stream before the diagnosis goes STALE.
     pub stale_timeout_s: f64,

@@ -9,6 +9,13 @@
 //! P(healthy) is at least `clear_threshold`; anything else (an uncertain
 //! network) votes for nothing and breaks every streak. Because the two
 //! thresholds sum to more than 1 (checked by the config), no tick votes both.
+//!
+//! HEALTHY means "no fault found": a full window leaves WARMUP (or STALE,
+//! IDLE) for HEALTHY on one healthy vote, or after `clear_ticks` consecutive
+//! ticks without a fault vote, so a network that is never confident either
+//! way still tells the operator that diagnosis runs and found nothing (its
+//! P(healthy) goes with it in the status). A raised fault is different: it
+//! clears only on `clear_ticks` consecutive healthy votes.
 
 use super::config::DecisionConfig;
 use crate::classes::FaultClass;
@@ -84,10 +91,16 @@ enum Vote {
         confidence: f32,
     },
     Healthy,
+    /// Finite probabilities, none confident.
     Nothing,
+    /// Non-finite probabilities: no diagnosis at all, not even "nothing found".
+    Invalid,
 }
 
 fn vote(inf: &Inference, cfg: &DecisionConfig) -> Vote {
+    if inf.class_probs.iter().any(|p| !p.is_finite()) {
+        return Vote::Invalid;
+    }
     let (class, p) = inf.class();
     if class.is_fault() && p >= cfg.alarm_threshold {
         let (var, _) = inf.variable();
@@ -97,7 +110,6 @@ fn vote(inf: &Inference, cfg: &DecisionConfig) -> Vote {
             confidence: p,
         };
     }
-    // NaN probabilities fail both comparisons: they vote for nothing.
     if inf.class_probs[FaultClass::Healthy.index()] >= cfg.clear_threshold {
         Vote::Healthy
     } else {
@@ -115,6 +127,8 @@ pub struct Decider {
     candidate_ticks: u32,
     /// Consecutive healthy votes while in a fault.
     healthy_ticks: u32,
+    /// Consecutive ticks without a fault vote while in WARMUP, STALE or IDLE.
+    quiet_ticks: u32,
     last_t_s: f64,
 }
 
@@ -127,6 +141,7 @@ impl Decider {
             candidate: None,
             candidate_ticks: 0,
             healthy_ticks: 0,
+            quiet_ticks: 0,
             last_t_s: 0.0,
         }
     }
@@ -143,6 +158,15 @@ impl Decider {
         self.candidate = None;
         self.candidate_ticks = 0;
         self.healthy_ticks = 0;
+        self.quiet_ticks = 0;
+    }
+
+    /// WARMUP, STALE or IDLE: not a diagnosis yet.
+    fn undecided(&self) -> bool {
+        matches!(
+            self.state,
+            State::Warmup { .. } | State::Stale { .. } | State::Idle
+        )
     }
 
     fn change(&mut self, to: State, t_s: f64) -> Option<StateChange> {
@@ -188,9 +212,22 @@ impl Decider {
         self.last_t_s = t_s;
         let v = vote(inf, &self.cfg);
         match v {
-            Vote::Nothing => {
+            Vote::Invalid => {
                 self.reset_streaks();
                 None
+            }
+            Vote::Nothing => {
+                let quiet = self.quiet_ticks + 1;
+                self.reset_streaks();
+                if !self.undecided() {
+                    return None;
+                }
+                if quiet >= self.cfg.clear_ticks {
+                    self.change(State::Healthy, t_s)
+                } else {
+                    self.quiet_ticks = quiet;
+                    None
+                }
             }
             Vote::Healthy => {
                 self.candidate = None;
@@ -218,6 +255,7 @@ impl Decider {
                 confidence,
             } => {
                 self.healthy_ticks = 0;
+                self.quiet_ticks = 0;
                 if let State::Fault {
                     class: c,
                     var: w,
@@ -478,6 +516,38 @@ mod tests {
         // Stale to healthy likewise needs no debounce.
         d.set_stale("link down");
         assert_eq!(d.update(&healthy(), 2.0).unwrap().to, State::Healthy);
+    }
+
+    /// A network never confident either way (P(healthy) 0.5, no class near
+    /// the alarm threshold): after `clear_ticks` such ticks the full window
+    /// says HEALTHY. A fault vote restarts that count, and a raised fault
+    /// does not clear on such ticks.
+    #[test]
+    fn warmup_ends_in_healthy_after_clear_ticks_without_a_fault_vote() {
+        let unsure = inf(FaultClass::Healthy, 0.5, Var::C1);
+        let mut d = Decider::new(cfg());
+        d.set_warmup(100, 100);
+        assert!(feed(&mut d, &[unsure, unsure, unsure, drift()]).is_empty());
+        assert!(feed(&mut d, &[unsure, unsure, unsure]).is_empty());
+        assert!(matches!(d.state(), State::Warmup { .. }));
+        let ch = d.update(&unsure, 9.0).expect("the fourth quiet tick");
+        assert_eq!((ch.to, ch.t_s), (State::Healthy, 9.0));
+
+        feed(&mut d, &[drift(), drift(), drift()]);
+        assert!(feed(&mut d, &[unsure; 10]).is_empty());
+        assert!(d.state().is_fault(), "uncertain ticks do not clear a fault");
+        // Back from stale by the same rule; a NaN tick is no diagnosis at
+        // all and restarts the count.
+        d.set_stale("link down");
+        let nan = Inference {
+            class_probs: [f32::NAN; N_CLASSES],
+            var_probs: [f32::NAN; N_VARS],
+        };
+        assert!(feed(&mut d, &[unsure, unsure, unsure, nan, unsure]).is_empty());
+        assert!(matches!(d.state(), State::Stale { .. }));
+        let changes = feed(&mut d, &[unsure, unsure, unsure]);
+        assert_eq!(changes.len(), 1);
+        assert_eq!(changes[0].to, State::Healthy);
     }
 
     #[test]
