@@ -43,6 +43,8 @@ enum Command {
     Replay(uavdiag::cli::replay::ReplayArgs),
     /// See it work: a simulated vehicle and the daemon on loopback, faults injected, scored.
     Demo(uavdiag::cli::demo::DemoArgs),
+    /// Measure a vehicle from its healthy logs: a profile for run/diagnose/eval --vehicle.
+    Calibrate(uavdiag::cli::calibrate::CalibrateArgs),
 }
 
 fn main() -> ExitCode {
@@ -67,6 +69,7 @@ fn main() -> ExitCode {
         Command::Diagnose(args) => uavdiag::cli::diagnose::run_cli(args),
         Command::Replay(args) => uavdiag::cli::replay::run_cli(args),
         Command::Demo(args) => uavdiag::cli::demo::run_cli(args),
+        Command::Calibrate(args) => uavdiag::cli::calibrate::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -251,6 +251,11 @@ impl Var {
         self.info().name
     }
 
+    /// c1..c4.
+    pub const fn is_motor(self) -> bool {
+        matches!(self, Var::C1 | Var::C2 | Var::C3 | Var::C4)
+    }
+
     /// The measured rate a derived angular acceleration comes from.
     pub fn derived_from(self) -> Option<Var> {
         match self {

@@ -468,7 +468,7 @@ fn run_and_diagnose_map_one_config_to_the_same_diagnoses_tick_by_tick() {
     // Live: the daemon's pipeline for `cfg`, HEARTBEAT → arming, every tick
     // through the Diagnostician.
     let mut pipeline = telemetry_pipeline(&cfg).unwrap();
-    let mut engine = Engine::for_config(&cfg.model, cfg.telemetry.rate_hz).unwrap();
+    let mut engine = Engine::for_config(&cfg.model, cfg.telemetry.rate_hz, None).unwrap();
     let mut d = Diagnostician::new(engine.window(), cfg.decision.clone());
     let mut live = vec![(0usize, d.state().clone())];
     let mut ticks = 0usize;

@@ -221,7 +221,7 @@ async fn the_daemon_streams_a_valid_padding_model_and_refuses_to_stream_a_same_p
     // What `daemon::run` chose for this configuration.
     let cfg = config(format!("udpin:127.0.0.1:{port}"), &valid);
     assert_eq!(
-        Engine::for_config(&cfg.model, cfg.telemetry.rate_hz)
+        Engine::for_config(&cfg.model, cfg.telemetry.rate_hz, None)
             .unwrap()
             .name(),
         "streaming"
@@ -231,7 +231,7 @@ async fn the_daemon_streams_a_valid_padding_model_and_refuses_to_stream_a_same_p
     write_model(&same, 10.0, Some(FaultClass::Drift));
     let mut cfg = config("udpin:127.0.0.1:9".into(), &same);
     cfg.model.engine = EngineChoice::Streaming;
-    let e = Engine::for_config(&cfg.model, cfg.telemetry.rate_hz)
+    let e = Engine::for_config(&cfg.model, cfg.telemetry.rate_hz, None)
         .unwrap_err()
         .to_string();
     assert!(e.contains("model.engine = \"streaming\""), "{e}");

@@ -51,6 +51,10 @@ pub struct DiagnoseArgs {
     /// How the model runs (model.engine of --config, else auto).
     #[arg(long, value_name = "ENGINE")]
     pub engine: Option<EngineChoice>,
+    /// Vehicle profile from `uavdiag calibrate` (default: vehicle.profile
+    /// of --config, else none).
+    #[arg(long, value_name = "PROFILE.toml")]
+    pub vehicle: Option<PathBuf>,
     /// Inject a fault into the imported series, seconds from its first tick
     /// (repeatable): VAR:KIND@S[+D][*K], e.g. roll_rate:drift@30+20.
     #[arg(long = "fault", value_name = "VAR:KIND@S[+D]")]
@@ -326,7 +330,12 @@ pub fn run_cli(args: DiagnoseArgs) -> anyhow::Result<()> {
     };
     let model = args.model.clone().unwrap_or_else(|| cfg.model.path.clone());
     let icfg = import_config(&cfg, &args.import);
-    let mut engine = Engine::load(&model, args.engine.unwrap_or(cfg.model.engine))?;
+    let vehicle = args.vehicle.clone().or_else(|| cfg.vehicle.profile.clone());
+    let mut engine = Engine::load_for(
+        &model,
+        args.engine.unwrap_or(cfg.model.engine),
+        vehicle.as_deref(),
+    )?;
     engine
         .check(&model, icfg.resample.rate_hz, WINDOW_LEN)
         .map_err(|e| {

@@ -1,6 +1,7 @@
 //! The subcommands of `uavdiag`: one file each, arguments and body. Only
 //! `main.rs` uses this module; nothing in the library below depends on it.
 pub mod baseline;
+pub mod calibrate;
 pub mod demo;
 pub mod diagnose;
 pub mod flight_source;

@@ -418,6 +418,10 @@ pub struct EvalArgs {
     /// confidence; one file per model as with --png).
     #[arg(long)]
     pub reliability_png: Option<PathBuf>,
+    /// Vehicle profile from `uavdiag calibrate`, applied to every model
+    /// evaluated (STDGCN only).
+    #[arg(long, value_name = "PROFILE.toml")]
+    pub vehicle: Option<PathBuf>,
     #[command(flatten)]
     pub baseline: crate::cli::baseline::BaselineArgs,
 }
@@ -425,7 +429,14 @@ pub struct EvalArgs {
 pub fn run_eval(args: EvalArgs) -> Result<()> {
     let mut models = Vec::with_capacity(args.models.len());
     for path in &args.models {
-        let diag = Classifier::load(path).with_context(|| format!("loading {}", path.display()))?;
+        let mut diag =
+            Classifier::load(path).with_context(|| format!("loading {}", path.display()))?;
+        if let Some(v) = &args.vehicle {
+            let profile = crate::model::vehicle_profile::VehicleProfile::load(v)?;
+            diag = diag
+                .with_profile(&profile)
+                .with_context(|| format!("{} with {}", path.display(), v.display()))?;
+        }
         if (diag.meta().rate_hz - args.source.rate()).abs() > 1e-9 {
             bail!(
                 "model {} was trained at {} Hz, the flights would be resampled at {} Hz (--rate)",

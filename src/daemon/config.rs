@@ -15,6 +15,7 @@ use crate::link::endpoint::check_url;
 pub use crate::diagnosis::config::DecisionConfig;
 pub use crate::link::config::{LinkConfig, SystemId};
 pub use crate::model::engine_config::{EngineChoice, EngineConfig};
+pub use crate::model::vehicle_profile::VehicleConfig;
 pub use crate::telemetry::config::{GyroSource, ImuSource, TelemetryConfig};
 
 /// The whole configuration file.
@@ -26,6 +27,7 @@ pub struct Config {
     pub model: EngineConfig,
     pub decision: DecisionConfig,
     pub report: ReportConfig,
+    pub vehicle: VehicleConfig,
 }
 
 /// `[report]`: what uavdiag sends back on the link.
@@ -284,6 +286,9 @@ impl Config {
         if let Some(a) = o.alarm_threshold {
             self.decision.alarm_threshold = a;
         }
+        if let Some(v) = &o.vehicle {
+            self.vehicle.profile = Some(v.clone());
+        }
     }
 }
 
@@ -323,6 +328,9 @@ pub struct Overrides {
     /// Fault probability that counts as an alarm tick (decision.alarm_threshold).
     #[arg(long, value_name = "P")]
     pub alarm_threshold: Option<f32>,
+    /// Vehicle profile from `uavdiag calibrate` (vehicle.profile).
+    #[arg(long, value_name = "PROFILE.toml")]
+    pub vehicle: Option<PathBuf>,
 }
 
 #[cfg(test)]

@@ -47,7 +47,14 @@ pub async fn run(
 ) -> anyhow::Result<()> {
     cfg.validate()?;
     let threads = crate::model::engine::set_inference_threads(cfg.model.threads);
-    let engine = Engine::for_config(&cfg.model, cfg.telemetry.rate_hz)?;
+    let engine = Engine::for_config(
+        &cfg.model,
+        cfg.telemetry.rate_hz,
+        cfg.vehicle.profile.as_deref(),
+    )?;
+    if let Some(p) = &cfg.vehicle.profile {
+        info!("vehicle profile {}", p.display());
+    }
     info!(
         "model {} ({}, {} samples at {} Hz), {threads} inference thread(s)",
         cfg.model.path.display(),

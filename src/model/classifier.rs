@@ -75,6 +75,23 @@ impl Classifier {
         }
     }
 
+    /// The STDGCN seeing the vehicle of `profile` (see
+    /// [`Diagnoser::with_profile`]); the comparison networks refuse one.
+    pub fn with_profile(
+        self,
+        profile: &super::vehicle_profile::VehicleProfile,
+    ) -> Result<Self, ModelError> {
+        match self {
+            Classifier::Stdgcn(d) => Ok(Classifier::Stdgcn(d.with_profile(profile)?)),
+            other => Err(ModelError::WrongArch {
+                origin: "--vehicle".into(),
+                arch: other.arch(),
+                runner: "a vehicle profile",
+                why: "it is applied to the STDGCN's normalisation only",
+            }),
+        }
+    }
+
     pub fn arch(&self) -> Arch {
         WindowClassifier::meta(self).arch
     }

@@ -73,6 +73,19 @@ impl Diagnoser {
         Ok(Diagnoser { model, meta, a_hat })
     }
 
+    /// This model seeing the vehicle of `profile` as it saw the simulator's
+    /// (its normalisation moved, no weight changed; see
+    /// [`super::vehicle_profile`]).
+    pub fn with_profile(
+        mut self,
+        profile: &super::vehicle_profile::VehicleProfile,
+    ) -> Result<Self, ModelError> {
+        profile.apply(&mut self.meta);
+        self.meta.check()?;
+        self.model.set_zero_levels(&self.meta.zero_levels())?;
+        Ok(self)
+    }
+
     pub fn meta(&self) -> &ModelMeta {
         &self.meta
     }

@@ -84,27 +84,6 @@ impl EdgeMix {
     }
 }
 
-/// Starting a model with edge-mix channels from a file without them: the
-/// layer's own tensors come from `varmap`'s fresh initialisation (so the new
-/// channels carry a signal from the first step), and the weights that read
-/// them start at zero ([`super::stuck_zero::widen`]), so the network computes
-/// what the file did until training finds a use for them. Returns how many
-/// tensors it took from `varmap`.
-pub fn adopt_fresh(
-    varmap: &candle_nn::VarMap,
-    tensors: &mut std::collections::HashMap<String, Tensor>,
-) -> Result<usize> {
-    let data = super::input_scale::lock_vars(varmap)?;
-    let mut taken = 0;
-    for (name, var) in data.iter() {
-        if name.starts_with("edge_mix.") && !tensors.contains_key(name) {
-            tensors.insert(name.clone(), var.as_tensor().copy()?);
-            taken += 1;
-        }
-    }
-    Ok(taken)
-}
-
 /// Â's pattern, row-major `[N·N]`: 1.0 where Â is non-zero.
 pub(crate) fn mask_of(a_hat: &Tensor) -> Result<Vec<f32>> {
     Ok(a_hat
@@ -251,11 +230,11 @@ mod tests {
         let mut wide = random_network(&wide_vm, &wide_cfg);
         wide.set_zero_levels(&levels).unwrap();
         let mut t = snapshot(&vm).unwrap();
-        assert_eq!(adopt_fresh(&wide_vm, &mut t).unwrap(), 2);
         assert_eq!(
-            crate::model::stuck_zero::widen(&wide_vm, &mut t).unwrap(),
+            crate::model::widen::adopt_fresh(&wide_vm, &mut t).unwrap(),
             2
         );
+        assert_eq!(crate::model::widen::widen(&wide_vm, &mut t).unwrap(), 2);
         assert_eq!(t["stgcm1.temporal1.weight"].dims(), [64, 11, 9]);
         assign(&wide_vm, &t).unwrap();
         let after = wide.forward_t(&x, false).unwrap().0;

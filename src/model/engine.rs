@@ -78,6 +78,8 @@ pub enum EngineError {
         #[source]
         source: StreamError,
     },
+    #[error(transparent)]
+    Profile(#[from] super::vehicle_profile::ProfileError),
 }
 
 /// Why one tick's inference failed (the engine stays usable).
@@ -191,10 +193,25 @@ impl Engine {
     /// streams when the model allows it, else runs the full window;
     /// `Streaming` on a model that cannot stream is an error naming it.
     pub fn load(path: &Path, choice: EngineChoice) -> Result<Engine, EngineError> {
-        let d = Diagnoser::load(path).map_err(|source| EngineError::Load {
+        Engine::load_for(path, choice, None)
+    }
+
+    /// As [`Self::load`], seeing the vehicle of the profile at `vehicle`
+    /// (`--vehicle`, `[vehicle] profile`) if one is given.
+    pub fn load_for(
+        path: &Path,
+        choice: EngineChoice,
+        vehicle: Option<&Path>,
+    ) -> Result<Engine, EngineError> {
+        let load_error = |source| EngineError::Load {
             path: path.display().to_string(),
             source,
-        })?;
+        };
+        let mut d = Diagnoser::load(path).map_err(load_error)?;
+        if let Some(v) = vehicle {
+            let profile = super::vehicle_profile::VehicleProfile::load(v)?;
+            d = d.with_profile(&profile).map_err(load_error)?;
+        }
         Engine::from_diagnoser(d, choice).map_err(|source| EngineError::NotStreamable {
             path: path.display().to_string(),
             source,
@@ -216,8 +233,12 @@ impl Engine {
 
     /// Loads `cfg.path` as `cfg.engine` says and refuses a model made for
     /// another tick rate (`rate_hz`, the telemetry's) or window length.
-    pub fn for_config(cfg: &EngineConfig, rate_hz: f64) -> Result<Engine, EngineError> {
-        let engine = Engine::load(&cfg.path, cfg.engine)?;
+    pub fn for_config(
+        cfg: &EngineConfig,
+        rate_hz: f64,
+        vehicle: Option<&Path>,
+    ) -> Result<Engine, EngineError> {
+        let engine = Engine::load_for(&cfg.path, cfg.engine, vehicle)?;
         engine.check(&cfg.path, rate_hz, WINDOW_LEN)?;
         Ok(engine)
     }

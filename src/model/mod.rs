@@ -44,8 +44,9 @@ pub mod network;
 pub mod node_bias;
 mod seeded_init;
 pub mod stgcm;
-pub mod stuck_zero;
+pub mod vehicle_profile;
 pub mod weights;
+pub mod widen;
 
 // The incremental (one column per tick) runner.
 mod column_ring;

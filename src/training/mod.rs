@@ -12,6 +12,7 @@
 //! - [`blind_spots`]: faulty windows no model can see, and why.
 //! - [`baseline`]: the shallow feature baseline (boosted trees).
 //! - [`progress`]: progress lines on stderr.
+//! - [`vehicle_calibration`]: a vehicle profile from its healthy logs.
 pub mod baseline;
 pub mod blind_spots;
 pub mod breakdown;
@@ -24,3 +25,4 @@ pub mod metrics;
 pub mod network;
 pub mod progress;
 pub mod train;
+pub mod vehicle_calibration;

@@ -377,11 +377,11 @@ pub fn train_windows(
             from.config.difference_channels()
         );
         if model_cfg.edge_mix > 0 && from.config.edge_mix == 0 {
-            let n = model::edge_mix::adopt_fresh(&varmap, &mut tensors)?;
+            let n = model::widen::adopt_fresh(&varmap, &mut tensors)?;
             tracing::info!("{n} edge-mix tensors start fresh");
         }
         if model_cfg.input_channels() != from.config.input_channels() {
-            let n = model::stuck_zero::widen(&varmap, &mut tensors)?;
+            let n = model::widen::widen(&varmap, &mut tensors)?;
             tracing::info!("{n} input weights widened to the new input channels");
         }
         for name in varmap.data().lock().expect("varmap lock").keys() {

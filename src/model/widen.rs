@@ -1,7 +1,8 @@
-//! Starting a model with the stuck and zero indicator channels
-//! (`config.stuck_zero`) from a file without them: the weights that read
-//! the new channels start at zero, so the network computes exactly what the
-//! file did until training finds a use for them.
+//! Starting a model with more input channels from a file without them (the
+//! stuck and zero indicators of `config.stuck_zero`, the edge-mix channels
+//! of `config.edge_mix`): the weights that read the new channels start at
+//! zero, so the network computes exactly what the file did until training
+//! finds a use for them.
 
 use std::collections::HashMap;
 
@@ -32,6 +33,27 @@ pub fn widen(varmap: &VarMap, tensors: &mut HashMap<String, Tensor>) -> Result<u
         widened += 1;
     }
     Ok(widened)
+}
+
+/// Starting a model with edge-mix channels from a file without them: the
+/// layer's own tensors come from `varmap`'s fresh initialisation (so the new
+/// channels carry a signal from the first step), and the weights that read
+/// them start at zero ([`widen`]), so the network computes
+/// what the file did until training finds a use for them. Returns how many
+/// tensors it took from `varmap`.
+pub fn adopt_fresh(
+    varmap: &candle_nn::VarMap,
+    tensors: &mut std::collections::HashMap<String, Tensor>,
+) -> Result<usize> {
+    let data = super::input_scale::lock_vars(varmap)?;
+    let mut taken = 0;
+    for (name, var) in data.iter() {
+        if name.starts_with("edge_mix.") && !tensors.contains_key(name) {
+            tensors.insert(name.clone(), var.as_tensor().copy()?);
+            taken += 1;
+        }
+    }
+    Ok(taken)
 }
 
 #[cfg(test)]
