@@ -351,3 +351,35 @@ fn bad_configurations_are_refused_with_the_field_named() {
         .to_string()
         .contains("acro"));
 }
+
+/// `sim --tlog` writes a healthy flight: the live-only options that would
+/// change it are refused, naming what to use instead, and nothing is written.
+#[test]
+fn live_only_options_are_refused_without_a_live_link() {
+    let dir = std::env::temp_dir().join(format!("uavdiag-sim-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("x.tlog");
+    let out = out.to_str().unwrap();
+    for extra in [
+        &["--fault", "roll_rate:damage@30+10"][..],
+        &["--reboot-at", "20"],
+        &["--record", "/tmp/r.tlog"],
+    ] {
+        let args = [&["sim", "--duration", "40", "--tlog", out][..], extra].concat();
+        let run = std::process::Command::new(env!("CARGO_BIN_EXE_uavdiag"))
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(!run.status.success(), "{extra:?} accepted");
+        assert!(
+            stderr.contains(extra[0]) && stderr.contains("--to"),
+            "{stderr}"
+        );
+        assert!(
+            !std::path::Path::new(out).exists(),
+            "{extra:?}: a log was written"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

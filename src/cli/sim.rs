@@ -71,6 +71,18 @@ pub fn run_cli(args: SimArgs) -> anyhow::Result<()> {
     if args.live.to.is_some() {
         return crate::cli::sim_live::run_cli(cfg, args.live);
     }
+    // clap's `requires = "to"` does not hold for these (a flattened group):
+    // refuse them here rather than write a log without what was asked.
+    let live_only = [
+        ("--fault", !args.live.fault.is_empty()),
+        ("--reboot-at", args.live.reboot_at.is_some()),
+        ("--record", args.live.record.is_some()),
+    ];
+    if let Some((flag, _)) = live_only.iter().find(|(_, given)| *given) {
+        anyhow::bail!(
+            "{flag} needs --to (a live vehicle); a simulated log is written healthy:              fault it with `diagnose --fault` or `replay --fault`"
+        );
+    }
     let started = std::time::Instant::now();
     let flight = fly(cfg)?;
     let elapsed = started.elapsed();
