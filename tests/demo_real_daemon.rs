@@ -85,6 +85,7 @@ fn args(model: &Path) -> DemoArgs {
         speed: 20.0,
         duration: 60.0,
         strict: false,
+        config: None,
     }
 }
 

@@ -51,6 +51,11 @@ pub struct DemoArgs {
     /// class and there is no false alarm.
     #[arg(long)]
     pub strict: bool,
+    /// A daemon config file whose [decision] settings the demo's daemon
+    /// uses (thresholds, debounce, hysteresis); its link and model are the
+    /// demo's own.
+    #[arg(long, short, value_name = "PATH")]
+    pub config: Option<PathBuf>,
 }
 
 /// What the demo runs: the plan and the daemon's configuration (its
@@ -127,6 +132,9 @@ pub fn prepare(args: &DemoArgs) -> anyhow::Result<Prepared> {
         }
     }
     let mut cfg = Config::default();
+    if let Some(p) = &args.config {
+        cfg.decision = Config::load(p)?.decision;
+    }
     cfg.model.path = args.model.clone();
     // The daemon refuses a model trained at another rate: follow the model.
     cfg.telemetry.rate_hz = model.rate_hz;
