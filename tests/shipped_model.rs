@@ -1,10 +1,11 @@
 //! The shipped model, re-evaluated on freshly simulated flights whose seeds
 //! (hence airframes, winds and pilots) it never saw in training (it was
-//! trained on seeds from 1,000,000, 2,000,000, 3,000,000, 6,000,000 and
-//! 7,000,000 and validated on 90000..90012; models/README.md). Measured
-//! here: 85.6 % accuracy, 94.7 % faulty variable over 299 windows (the
-//! stage-5 file: 68.6 % and 89.0 %). The floors sit just below, so a broken
-//! model, a changed extraction path or a changed simulator fails this test.
+//! trained on seeds from 1,000,000, 2,000,000, 3,000,000, 6,000,000,
+//! 7,000,000, 8,000,000 and 9,000,000 and validated on 90000..90012;
+//! models/README.md). Measured here: 87.6 % accuracy, 96.3 % faulty variable
+//! over 299 windows (the stage-6 file: 85.6 % and 94.7 %). The floors sit
+//! just below, so a broken model, a changed extraction path or a changed
+//! simulator fails this test.
 
 use std::path::Path;
 
@@ -17,9 +18,9 @@ use uavdiag::training::metrics::Confusion;
 use uavdiag::training::train;
 
 /// Window accuracy floor on the fresh flights (see models/README.md).
-const ACCURACY_FLOOR: f64 = 0.84;
+const ACCURACY_FLOOR: f64 = 0.86;
 /// Faulty-variable accuracy floor on the fresh flights' faulty windows.
-const VARIABLE_FLOOR: f64 = 0.93;
+const VARIABLE_FLOOR: f64 = 0.95;
 /// The same floors for `models/stdgcn-real.safetensors`.
 const REAL_ACCURACY_FLOOR: f64 = 0.62;
 const REAL_VARIABLE_FLOOR: f64 = 0.82;
