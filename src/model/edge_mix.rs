@@ -184,16 +184,10 @@ mod tests {
         let mut bump = vec![0f32; 2 * 4 * 16];
         bump[Var::Roll.index()] = 5.0;
         let moved = (&x + Tensor::from_vec(bump, (1, 2, 4, 16), &dev).unwrap()).unwrap();
-        let d = (e.forward(&moved).unwrap() - e.forward(&x).unwrap()).unwrap();
+        let (a, b) = (e.forward(&moved).unwrap(), e.forward(&x).unwrap());
         let node = |v: Var| {
-            d.narrow(3, v.index(), 1)
-                .unwrap()
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap()
+            let at = |t: &Tensor| t.narrow(3, v.index(), 1).unwrap();
+            crate::model::test_support::max_diff(&at(&a), &at(&b))
         };
         assert_eq!(node(Var::C1), 0.0);
         assert!(node(Var::RollRate) > 1e-3);
