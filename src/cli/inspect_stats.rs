@@ -108,8 +108,8 @@ pub fn render(s: &LogStats) -> String {
     );
     let _ = writeln!(
         o,
-        "  {:<10} {:<7} {:<31} {:<31} step/tick [sim]",
-        "variable", "unit", "median [sim]", "spread [sim]"
+        "  {:<10} {:<7} {:<31} {:<31} {:<31} stuck share [sim]",
+        "variable", "unit", "median [sim]", "spread [sim]", "step/tick [sim]"
     );
     for v in Var::ALL {
         let k = v as usize;
@@ -125,12 +125,13 @@ pub fn render(s: &LogStats) -> String {
         };
         let _ = writeln!(
             o,
-            "  {:<10} {:<7} {:<31} {:<31} {}",
+            "  {:<10} {:<7} {:<31} {:<31} {:<31} {}",
             v.name(),
             v.info().unit,
             cell(1),
             cell(3),
-            cell(4)
+            cell(4),
+            cell(5)
         );
     }
     if s.outside.is_empty() {

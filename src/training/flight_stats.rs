@@ -25,6 +25,10 @@ pub struct VarStats {
     /// Robust standard deviation of the change from one valid tick to the
     /// next (both valid): the noise and vibration the model sees at its rate.
     pub step: f64,
+    /// Share of those consecutive valid pairs where the value equals the
+    /// one before exactly ([`stuck_shares`]): what the model's stuck
+    /// channel fires on.
+    pub stuck: f64,
 }
 
 /// The figures of one flight.
@@ -40,18 +44,26 @@ pub struct FlightStats {
 /// Fewer valid ticks than this (10 s at 10 Hz) give no figures.
 pub const MIN_TICKS: usize = 100;
 
-/// The five figures, in [`VarStats`] order, with their names for reports.
-pub const FIGURES: [&str; 5] = ["p01", "median", "p99", "spread", "step"];
+/// The six figures, in [`VarStats`] order, with their names for reports.
+pub const FIGURES: [&str; 6] = ["p01", "median", "p99", "spread", "step", "stuck"];
 
 impl VarStats {
-    pub fn figures(&self) -> [f64; 5] {
-        [self.p01, self.median, self.p99, self.spread, self.step]
+    pub fn figures(&self) -> [f64; 6] {
+        [
+            self.p01,
+            self.median,
+            self.p99,
+            self.spread,
+            self.step,
+            self.stuck,
+        ]
     }
 }
 
 /// The figures of `series` on its valid ticks.
 pub fn flight_stats(series: &FlightSeries) -> FlightStats {
     let valid_ticks = series.valid.iter().filter(|v| **v).count();
+    let stuck = stuck_shares(series);
     let vars = Var::ALL
         .iter()
         .map(|&v| {
@@ -78,6 +90,7 @@ pub fn flight_stats(series: &FlightSeries) -> FlightStats {
                 p99: percentile(&values, 0.99),
                 spread: robust_sigma(&values),
                 step: robust_sigma(&steps),
+                stuck: stuck[k]?,
             })
         })
         .collect();
@@ -118,7 +131,7 @@ pub fn stuck_shares(series: &FlightSeries) -> Vec<Option<f64>> {
 pub struct StatsRange {
     pub flights: usize,
     /// In [`Var`] order: per figure (in [`FIGURES`] order), `[lo, hi]`.
-    pub vars: Vec<Option<[[f64; 2]; 5]>>,
+    pub vars: Vec<Option<[[f64; 2]; 6]>>,
 }
 
 /// The range of every figure over `flights` (flights without figures for a
@@ -126,9 +139,9 @@ pub struct StatsRange {
 pub fn stats_range(flights: &[FlightStats]) -> StatsRange {
     let vars = (0..N_VARS)
         .map(|k| {
-            let mut range: Option<[[f64; 2]; 5]> = None;
+            let mut range: Option<[[f64; 2]; 6]> = None;
             for s in flights.iter().filter_map(|f| f.vars[k]) {
-                let r = range.get_or_insert([[f64::INFINITY, f64::NEG_INFINITY]; 5]);
+                let r = range.get_or_insert([[f64::INFINITY, f64::NEG_INFINITY]; 6]);
                 for (lohi, x) in r.iter_mut().zip(s.figures()) {
                     lohi[0] = lohi[0].min(x);
                     lohi[1] = lohi[1].max(x);
@@ -241,8 +254,10 @@ mod tests {
         assert!((c1.p01 - (1500.0 - 2.326 * 2.0)).abs() < 0.2, "{c1:?}");
         let roll = st.vars[Var::Roll as usize].unwrap();
         assert!((roll.step - 0.5).abs() < 0.03, "{roll:?}");
-        // A zero variable: all figures zero.
-        assert_eq!(st.vars[Var::Az as usize].unwrap().figures(), [0.0; 5]);
+        // A zero variable: all figures zero, and stuck on every tick.
+        let az = st.vars[Var::Az as usize].unwrap();
+        assert_eq!(az.figures(), [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        assert!(c1.stuck < 1e-3, "independent draws seldom repeat: {c1:?}");
     }
 
     #[test]
