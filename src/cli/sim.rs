@@ -80,7 +80,8 @@ pub fn run_cli(args: SimArgs) -> anyhow::Result<()> {
     ];
     if let Some((flag, _)) = live_only.iter().find(|(_, given)| *given) {
         anyhow::bail!(
-            "{flag} needs --to (a live vehicle); a simulated log is written healthy:              fault it with `diagnose --fault` or `replay --fault`"
+            "{flag} needs --to (a live vehicle); a simulated log is written healthy: \
+             fault it with `diagnose --fault` or `replay --fault`"
         );
     }
     let started = std::time::Instant::now();
