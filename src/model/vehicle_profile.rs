@@ -16,7 +16,7 @@
 //!
 //! A level shift changes no difference and no derivative, so the dynamics'
 //! ties the model relies on (rate ↔ angle differences) hold; a profile whose
-//! offsets are larger than a trim or a mounting offset can be ([`LIMITS`])
+//! offsets are larger than a trim or a mounting offset can be ([`level_limit`])
 //! is refused: it says the calibration flight was faulty or not this vehicle.
 //!
 //! The map is affine, so it is folded into the model's normalisation
@@ -56,9 +56,10 @@ impl MapKind {
     /// mapped by default: on the PXF logs, scaling it to the simulator's
     /// raised the daemon's fault reports (models/README.md).
     pub fn for_var(v: Var) -> MapKind {
-        match v {
-            Var::Yaw | Var::RollAcc | Var::PitchAcc | Var::YawAcc => MapKind::None,
-            _ => MapKind::Level,
+        if level_limit(v).is_some() {
+            MapKind::Level
+        } else {
+            MapKind::None
         }
     }
 
@@ -91,43 +92,21 @@ pub struct VarProfile {
     pub reference: Stats,
 }
 
-/// The largest |vehicle.level − reference.level| a profile may map away, per
-/// variable, with why; and the widest spread ratio.
-pub const LIMITS: [(Var, f64, &str); 9] = [
-    (Var::Roll, 0.2, "a trim of more than 11°"),
-    (Var::Pitch, 0.2, "a trim of more than 11°"),
-    (
-        Var::RollRate,
-        0.1,
-        "a gyro offset the autopilot would not arm with",
-    ),
-    (
-        Var::PitchRate,
-        0.1,
-        "a gyro offset the autopilot would not arm with",
-    ),
-    (
-        Var::YawRate,
-        0.1,
-        "a gyro offset the autopilot would not arm with",
-    ),
-    (
-        Var::Ax,
-        2.0,
-        "an accelerometer offset beyond a mounting tilt",
-    ),
-    (
-        Var::Ay,
-        2.0,
-        "an accelerometer offset beyond a mounting tilt",
-    ),
-    (
-        Var::Az,
-        2.0,
-        "an accelerometer offset beyond a mounting tilt",
-    ),
-    (Var::C1, 500.0, "a hover point 500 µs from the simulator's"),
-];
+/// The largest |vehicle.level − reference.level| a profile may map away for
+/// `v`, with why (`None`: `v` is never level-mapped).
+pub fn level_limit(v: Var) -> Option<(f64, &'static str)> {
+    const GYRO: &str = "a gyro offset the autopilot would not arm with";
+    const ACCEL: &str = "an accelerometer offset beyond a mounting tilt";
+    match v {
+        Var::C1 | Var::C2 | Var::C3 | Var::C4 => {
+            Some((500.0, "a hover point 500 µs from the simulator's"))
+        }
+        Var::Roll | Var::Pitch => Some((0.2, "a trim of more than 11°")),
+        Var::RollRate | Var::PitchRate | Var::YawRate => Some((0.1, GYRO)),
+        Var::Ax | Var::Ay | Var::Az => Some((2.0, ACCEL)),
+        Var::Yaw | Var::RollAcc | Var::PitchAcc | Var::YawAcc => None,
+    }
+}
 
 /// `vehicle.spread / reference.spread` must lie within [1/R, R].
 pub const MAX_SPREAD_RATIO: f64 = 4.0;
@@ -194,7 +173,7 @@ impl VehicleProfile {
 
     /// Every variable present once with a finite, positive spread, the map
     /// calibrate would write, and offsets and spread ratios within
-    /// [`LIMITS`] and [`MAX_SPREAD_RATIO`].
+    /// [`level_limit`] and [`MAX_SPREAD_RATIO`].
     pub fn validate(&self) -> Result<(), String> {
         if let Some(name) = self.variables.keys().find(|n| n.parse::<Var>().is_err()) {
             return Err(format!("unknown variable `{name}`"));
@@ -222,12 +201,9 @@ impl VehicleProfile {
             if p.map == MapKind::None {
                 continue;
             }
-            let limit = LIMITS
-                .iter()
-                .find(|(lv, ..)| *lv == v || (lv.is_motor() && v.is_motor()));
-            if let Some((_, max, why)) = limit {
+            if let Some((max, why)) = level_limit(v) {
                 let off = p.vehicle.level - p.reference.level;
-                if off.abs() > *max {
+                if off.abs() > max {
                     return Err(format!(
                         "{name}: the vehicle's level {:.4} is {off:+.4} from the simulator's \
                          ({why}): was the calibration flight healthy, and this vehicle?",

@@ -6,7 +6,7 @@
 //! The figures are [`flight_stats`]'s robust median and spread over every
 //! valid (armed, gap-free) tick, so a short fault or spike in a calibration
 //! log does not move them; a fault long enough to move them moves a level
-//! past [`crate::model::vehicle_profile::LIMITS`], and the profile is refused.
+//! past [`crate::model::vehicle_profile::level_limit`], and the profile is refused.
 
 use anyhow::{bail, Result};
 
