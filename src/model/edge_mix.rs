@@ -73,11 +73,6 @@ impl EdgeMix {
         })
     }
 
-    /// Output channels M.
-    pub fn channels(&self) -> usize {
-        self.channels
-    }
-
     /// The weights actually used: the parameter times the mask.
     pub fn masked_weight(&self) -> Result<Tensor> {
         self.weight.mul(&self.mask)

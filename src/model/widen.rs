@@ -41,10 +41,7 @@ pub fn widen(varmap: &VarMap, tensors: &mut HashMap<String, Tensor>) -> Result<u
 /// them start at zero ([`widen`]), so the network computes
 /// what the file did until training finds a use for them. Returns how many
 /// tensors it took from `varmap`.
-pub fn adopt_fresh(
-    varmap: &candle_nn::VarMap,
-    tensors: &mut std::collections::HashMap<String, Tensor>,
-) -> Result<usize> {
+pub fn adopt_fresh(varmap: &VarMap, tensors: &mut HashMap<String, Tensor>) -> Result<usize> {
     let data = super::input_scale::lock_vars(varmap)?;
     let mut taken = 0;
     for (name, var) in data.iter() {
