@@ -21,7 +21,9 @@ pub mod logs;
 pub mod model;
 pub mod telemetry;
 
-// Flights without hardware, training, figures.
+// Flights without hardware (the built-in simulator, a real autopilot's
+// SITL), training, figures.
+pub mod autopilot;
 pub mod plot;
 pub mod sim;
 pub mod training;

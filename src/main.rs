@@ -45,6 +45,8 @@ enum Command {
     Demo(uavdiag::cli::demo::DemoArgs),
     /// Measure a vehicle from its healthy logs: a profile for run/diagnose/eval --vehicle.
     Calibrate(uavdiag::cli::calibrate::CalibrateArgs),
+    /// Fly a real autopilot (ArduPilot SITL) through a seeded flight and record it as a .tlog.
+    Record(uavdiag::cli::record::RecordArgs),
 }
 
 fn main() -> ExitCode {
@@ -70,6 +72,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => uavdiag::cli::replay::run_cli(args),
         Command::Demo(args) => uavdiag::cli::demo::run_cli(args),
         Command::Calibrate(args) => uavdiag::cli::calibrate::run_cli(args),
+        Command::Record(args) => uavdiag::cli::record::run_cli(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

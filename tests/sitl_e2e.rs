@@ -30,7 +30,6 @@ use serde_json::Value;
 
 use common::child::{lines, python, Reaped};
 use common::net::free_udp_port;
-use common::sitl::Sitl;
 use common::udp_tap::{Dir, Frame, UdpTap};
 use uavdiag::classes::FaultClass;
 use uavdiag::variables::Var;
@@ -102,12 +101,12 @@ fn fly(fault: (&str, f64)) -> Flight {
     let daemon_port = free_udp_port();
     let tap = UdpTap::start(daemon_port);
     let serial1 = format!("udpclient:127.0.0.1:{}", tap.autopilot_port());
-    let sitl = Sitl::start(SPEEDUP, &["--serial1".into(), serial1]);
+    let sitl = common::sitl::start(SPEEDUP, &["--serial1".into(), serial1]);
     eprintln!(
         "SITL pid {} instance {} in {}",
         sitl.pid(),
-        sitl.instance,
-        sitl.dir.0.display()
+        sitl.instance(),
+        sitl.dir().display()
     );
 
     // Out of the box: the default configuration (the shipped model, found
@@ -584,7 +583,7 @@ fn uavdiag_finds_a_sitl_gyro_bias_without_false_alarms() {
 /// on SERIAL2 sees them.
 #[test]
 fn uavdiag_reaches_sitl_serial0_by_tcpout() {
-    let sitl = Sitl::start(SPEEDUP, &[]);
+    let sitl = common::sitl::start(SPEEDUP, &[]);
     let link = format!("tcpout:127.0.0.1:{}", sitl.serial0_port());
     let (mut daemon, daemon_err) = spawn_daemon(&link);
     let mut log = Vec::new();

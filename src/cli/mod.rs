@@ -10,6 +10,7 @@ pub mod inspect;
 pub mod inspect_stats;
 pub mod logging;
 pub mod plot;
+pub mod record;
 pub mod replay;
 pub mod run;
 pub mod sim;

@@ -241,7 +241,7 @@ pub fn set_message_interval(
 }
 
 /// The autopilot's boot time carried by a message, if it has one in ms.
-fn boot_time_ms(msg: &MavMessage) -> Option<u32> {
+pub fn boot_time_ms(msg: &MavMessage) -> Option<u32> {
     match msg {
         MavMessage::ATTITUDE(m) => Some(m.time_boot_ms),
         MavMessage::SCALED_IMU(m) => Some(m.time_boot_ms),

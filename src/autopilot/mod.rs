@@ -1,0 +1,11 @@
+//! A real autopilot in the loop: ArduPilot SITL started as a child process
+//! ([`sitl`]), flown as a ground station flies it ([`ground_station`]) through
+//! a seeded [`flight_plan`], with sensor faults set through its SIM_
+//! parameters ([`sim_fault`]), and recorded ([`record`]) as training,
+//! validation and evaluation data beside the built-in simulator's.
+
+pub mod flight_plan;
+pub mod ground_station;
+pub mod record;
+pub mod sim_fault;
+pub mod sitl;
