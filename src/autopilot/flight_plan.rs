@@ -47,7 +47,7 @@ impl Leg {
 }
 
 /// SITL's wind (`SIM_WIND_SPD`, `SIM_WIND_DIR`, `SIM_WIND_TURB`).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Wind {
     pub speed: f32,
     pub dir_deg: f32,

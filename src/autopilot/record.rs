@@ -12,7 +12,7 @@
 //! its `.json`.
 
 use std::fs::File;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
@@ -20,10 +20,10 @@ use mavlink::dialects::ardupilotmega::{
     MavCmd, EKF_STATUS_REPORT_DATA, GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA, SYSTEM_TIME_DATA,
 };
 use mavlink::MessageData;
-use serde_json::json;
 
 use super::flight_plan::{FlightPlan, Leg};
 use super::ground_station::{GroundStation, VehicleState};
+use super::sidecar::{self, FaultRecord, Note, Sidecar};
 use super::sim_fault::SimFault;
 use super::sitl::Sitl;
 use crate::telemetry::config::TelemetryConfig;
@@ -73,11 +73,6 @@ pub struct RecordSummary {
     pub landed_ms: u32,
     pub faults: Vec<FaultFlown>,
     pub statustexts: Vec<(u32, String)>,
-}
-
-/// The sidecar `.json` of a recording.
-pub fn sidecar(tlog: &Path) -> PathBuf {
-    tlog.with_extension("json")
 }
 
 /// Flies and records `plan`; `say` hears each step.
@@ -264,38 +259,32 @@ fn within_heights(mut v: [f32; 3], s: &VehicleState) -> [f32; 3] {
 }
 
 fn write_sidecar(plan: &RecordPlan, flight: &FlightPlan, s: &RecordSummary) -> anyhow::Result<()> {
-    let faults: Vec<_> = s
-        .faults
-        .iter()
-        .map(|f| {
-            let label = f.fault.label();
-            json!({
-                "param": f.fault.param,
-                "value": f.fault.value,
-                "set_ms": f.set_ms,
-                "cleared_ms": f.cleared_ms,
-                "class": label.as_ref().map(|l| l.class.name()),
-                "vars": label.map(|l| l.vars.iter().map(|v| v.name()).collect::<Vec<_>>()),
+    Sidecar {
+        autopilot: plan.autopilot.display().to_string(),
+        speedup: plan.speedup,
+        seed: plan.seed,
+        takeoff_m: flight.takeoff_m,
+        wind: flight.wind.clone(),
+        legs: flight.legs.len(),
+        armed_ms: s.armed_ms,
+        takeoff_ms: s.takeoff_ms,
+        landed_ms: s.landed_ms,
+        frames: s.frames,
+        faults: s
+            .faults
+            .iter()
+            .map(|f| FaultRecord::new(&f.fault, f.set_ms, f.cleared_ms))
+            .collect(),
+        statustexts: s
+            .statustexts
+            .iter()
+            .map(|(ms, text)| Note {
+                ms: *ms,
+                text: text.clone(),
             })
-        })
-        .collect();
-    let doc = json!({
-        "autopilot": plan.autopilot.display().to_string(),
-        "speedup": plan.speedup,
-        "seed": plan.seed,
-        "takeoff_m": flight.takeoff_m,
-        "wind": {"speed": flight.wind.speed, "dir_deg": flight.wind.dir_deg, "turbulence": flight.wind.turbulence},
-        "legs": flight.legs.len(),
-        "armed_ms": s.armed_ms,
-        "takeoff_ms": s.takeoff_ms,
-        "landed_ms": s.landed_ms,
-        "frames": s.frames,
-        "faults": faults,
-        "statustexts": s.statustexts.iter().map(|(t, x)| json!({"ms": t, "text": x})).collect::<Vec<_>>(),
-    });
-    let path = sidecar(&plan.out);
-    std::fs::write(&path, serde_json::to_string_pretty(&doc)? + "\n")
-        .with_context(|| format!("writing {}", path.display()))
+            .collect(),
+    }
+    .write(&sidecar::path_of(&plan.out))
 }
 
 fn secs(ms: u32) -> f64 {

@@ -17,6 +17,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
+use crate::autopilot::fault_score;
+use crate::autopilot::sidecar::{self, Sidecar};
 use crate::classes::FaultClass;
 use crate::cli::inspect::ImportArgs;
 use crate::daemon::config::{Config, DecisionConfig, EngineChoice};
@@ -59,6 +61,10 @@ pub struct DiagnoseArgs {
     /// (repeatable): VAR:KIND@S[+D][*K], e.g. roll_rate:drift@30+20.
     #[arg(long = "fault", value_name = "VAR:KIND@S[+D]")]
     pub faults: Vec<FaultSpec>,
+    /// Score the diagnosis against the SIM_ faults `uavdiag record` set in
+    /// this flight (read from the .json beside the .tlog).
+    #[arg(long)]
+    pub recorded_faults: bool,
     /// Diagnose disarmed stretches too (the daemon does not).
     #[arg(long)]
     pub ignore_arming: bool,
@@ -378,6 +384,15 @@ pub fn run_cli(args: DiagnoseArgs) -> anyhow::Result<()> {
     });
     let d = diagnose_ticks(ticks, &mut engine, cfg.decision.clone());
     say(&render_timeline(&d, series.rate_hz))?;
+    if args.recorded_faults {
+        let flight = Sidecar::read(&sidecar::path_of(&args.file))
+            .context("--recorded-faults: the flight's record")?;
+        say(&fault_score::render(&fault_score::score(
+            &d.changes,
+            &flight,
+            fault_score::MEMORY_S,
+        )?))?;
+    }
     if let Some(json) = &args.json {
         let text = serde_json::to_string_pretty(&timeline_json(&d, series.rate_hz))?;
         std::fs::write(json, text + "\n").with_context(|| format!("--json {}", json.display()))?;

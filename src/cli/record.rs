@@ -9,7 +9,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use crate::autopilot::record::{record, sidecar, RecordPlan};
+use crate::autopilot::record::{record, RecordPlan};
+use crate::autopilot::sidecar;
 use crate::autopilot::sim_fault::SimFault;
 
 #[derive(Args, Debug, Clone)]
@@ -82,7 +83,7 @@ pub fn run_cli(args: RecordArgs) -> Result<()> {
             f64::from(summary.armed_ms) / 1000.0,
             f64::from(summary.landed_ms) / 1000.0,
             summary.faults.len(),
-            sidecar(&out).display()
+            sidecar::path_of(&out).display()
         );
     }
     Ok(())

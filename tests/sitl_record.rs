@@ -1,0 +1,108 @@
+//! `uavdiag record` against the real autopilot (ArduPilot Copter SITL,
+//! `../shared/sitl/arducopter` or $UAVDIAG_SITL): a short seeded flight with
+//! one SIM_ fault, recorded as a .tlog that the project's own import reads
+//! back whole, and a flight file that `diagnose --recorded-faults` scores
+//! against. Without the binary the test fails, saying where it looked.
+
+mod common;
+
+use common::cli::uavdiag;
+use common::tempdir::TempDir;
+use uavdiag::autopilot::sidecar::Sidecar;
+use uavdiag::logs::import::{import_file, ImportConfig};
+
+#[test]
+fn a_recorded_sitl_flight_imports_and_its_fault_is_scored() {
+    let dir = TempDir::new("record");
+    let tlog = dir.file("f.tlog");
+    let sitl = common::sitl::binary();
+    let (ok, out, err) = uavdiag(&[
+        "record",
+        "--autopilot",
+        sitl.to_str().unwrap(),
+        "--out",
+        tlog.to_str().unwrap(),
+        "--seed",
+        "3",
+        "--duration",
+        "30",
+        "--fault",
+        "SIM_ACC1_BIAS_Z=2@10+10",
+    ]);
+    assert!(ok, "record failed:\n{out}\n{err}");
+    assert!(out.contains("1 fault(s)"), "{out}");
+
+    // What was flown: armed, airborne, the fault set 10 s after take-off
+    // and cleared 10 s later, labelled az bias; the autopilot's texts kept.
+    let flight = Sidecar::read(&dir.file("f.json")).unwrap();
+    assert_eq!(flight.seed, 3);
+    assert!(flight.armed_ms < flight.takeoff_ms && flight.takeoff_ms < flight.landed_ms);
+    let f = &flight.faults[0];
+    assert_eq!((f.param.as_str(), f.value), ("SIM_ACC1_BIAS_Z", 2.0));
+    let after_takeoff = f.set_ms - flight.takeoff_ms;
+    assert!((10_000..11_000).contains(&after_takeoff), "{after_takeoff}");
+    let lasted = f.cleared_ms.unwrap() - f.set_ms;
+    assert!((10_000..11_000).contains(&lasted), "{lasted}");
+    assert_eq!(f.class.as_deref(), Some("bias"));
+    assert_eq!(f.vars, ["az"]);
+    assert!(
+        flight.statustexts.iter().any(|n| n.text.contains("Arm")),
+        "{:?}",
+        flight.statustexts
+    );
+
+    // The tlog as the daemon would read it: RAW_IMU chosen, the streams at
+    // the daemon's 20 Hz request, every tick from arming to landing valid
+    // and stamped on the vehicle clock.
+    let (series, report) = import_file(&tlog, &ImportConfig::default()).unwrap();
+    let text = uavdiag(&["inspect", tlog.to_str().unwrap()]).1;
+    assert!(text.contains("gyro source auto (RAW_IMU)"), "{text}");
+    assert!(text.contains("variables: all 16 derived"), "{text}");
+    let (armed, _) = report.arming_counts().unwrap();
+    let flown_s = f64::from(flight.landed_ms - flight.armed_ms) / 1000.0;
+    assert!(
+        (armed as f64 / 10.0 - flown_s).abs() < 1.5,
+        "{armed} armed ticks for {flown_s} s armed"
+    );
+    assert!(series.valid.iter().filter(|v| **v).count() >= armed);
+    let span = report.duration_s().unwrap();
+    let boot_s = f64::from(flight.landed_ms) / 1000.0;
+    assert!(
+        span > boot_s - 2.0,
+        "records span {span:.1} s of wall stamps, the flight {boot_s:.1} s of vehicle time"
+    );
+
+    // The daemon's decisions scored against the fault.
+    let (ok, out, err) = uavdiag(&["diagnose", tlog.to_str().unwrap(), "--recorded-faults"]);
+    assert!(ok, "{out}\n{err}");
+    assert!(out.contains("false alarms: "), "{out}");
+    assert!(
+        out.contains("fault SIM_ACC1_BIAS_Z=2 at ") && out.contains("(bias az)"),
+        "{out}"
+    );
+}
+
+#[test]
+fn record_refuses_a_bad_fault_and_a_missing_autopilot() {
+    let (ok, _, err) = uavdiag(&[
+        "record",
+        "--autopilot",
+        "/nonexistent/arducopter",
+        "--out",
+        "/tmp/x.tlog",
+        "--fault",
+        "SIM_GYR1_BIAS_X=0.2",
+    ]);
+    assert!(!ok && err.contains("no '@AT'"), "{err}");
+    let (ok, _, err) = uavdiag(&[
+        "record",
+        "--autopilot",
+        "/nonexistent/arducopter",
+        "--out",
+        "/tmp/x.tlog",
+    ]);
+    assert!(
+        !ok && err.contains("no ArduPilot SITL binary at /nonexistent/arducopter"),
+        "{err}"
+    );
+}
