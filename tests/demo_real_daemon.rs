@@ -82,9 +82,10 @@ fn args(model: &Path) -> DemoArgs {
         model: model.to_path_buf(),
         seed: 3,
         faults: vec!["roll_rate:damage@35+10".parse().unwrap()],
-        speed: 20.0,
+        speed: Some(20.0),
         duration: 60.0,
         strict: false,
+        autopilot: None,
         config: None,
     }
 }
@@ -163,7 +164,7 @@ fn a_missing_model_says_how_to_train_one() {
 fn bad_arguments_are_named() {
     let model = Path::new("/nonexistent/m.safetensors");
     let mut a = args(model);
-    a.speed = 0.0;
+    a.speed = Some(0.0);
     assert!(format!("{:#}", prepare(&a).unwrap_err()).contains("--speed 0"));
     let mut a = args(model);
     a.duration = 5.0;

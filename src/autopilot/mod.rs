@@ -5,10 +5,13 @@
 //! training, validation and evaluation data beside the built-in simulator's;
 //! the daemon's decisions on a faulty recording scored ([`fault_score`]).
 
+pub mod demo;
+pub mod fault_relay;
 pub mod fault_score;
 pub mod flight_plan;
 pub mod ground_station;
 pub mod record;
+pub mod scripted_flight;
 pub mod sidecar;
 pub mod sim_fault;
 pub mod sitl;

@@ -72,6 +72,28 @@ impl SimFault {
     }
 }
 
+/// The SIM_ parameter and value that make the paper's fault `spec` in
+/// ArduPilot itself, where it has one: a bias (k·std) or a scale (×1+0.2k)
+/// on one axis of IMU1's gyro, a bias on one axis of its accelerometer.
+/// `std` is std(var) of a healthy flight in SI units. The rest (damage,
+/// drift, a one-axis lock, motor outputs, attitude, an accelerometer scale,
+/// whose SIM_ convention differs) has none: it goes into the message fields.
+pub fn sim_param_for(spec: &crate::faults::FaultSpec, std: f32) -> Option<(String, f32)> {
+    let k = spec.magnitude as f32;
+    let axis = |vars: [Var; 3]| vars.iter().position(|v| *v == spec.var).map(|i| AXES[i]);
+    match spec.class {
+        FaultClass::Bias => {
+            if let Some(a) = axis(RATES) {
+                Some((format!("SIM_GYR1_BIAS_{a}"), k * std))
+            } else {
+                axis(ACCELS).map(|a| (format!("SIM_ACC1_BIAS_{a}"), k * std))
+            }
+        }
+        FaultClass::Scale => axis(RATES).map(|a| (format!("SIM_GYR1_SCALE_{a}"), 0.2 * k)),
+        _ => None,
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 #[error("fault '{text}': {why} (expected NAME=VALUE@AT[+FOR], e.g. SIM_GYR1_BIAS_X=0.2@60+30)")]
 pub struct BadSimFault {
@@ -165,6 +187,40 @@ mod tests {
             let e = s.parse::<SimFault>().unwrap_err().to_string();
             assert!(e.contains(why), "{s}: {e}");
         }
+    }
+
+    #[test]
+    fn the_paper_faults_arducopter_can_make_map_to_their_sim_parameters() {
+        use crate::faults::FaultSpec;
+        let p = |var, class| sim_param_for(&FaultSpec::new(var, class, 10.0), 0.5);
+        assert_eq!(
+            p(Var::Az, FaultClass::Bias),
+            Some(("SIM_ACC1_BIAS_Z".into(), 0.5))
+        );
+        assert_eq!(
+            p(Var::PitchRate, FaultClass::Bias),
+            Some(("SIM_GYR1_BIAS_Y".into(), 0.5))
+        );
+        let (name, v) = p(Var::YawRate, FaultClass::Scale).unwrap();
+        assert_eq!(name, "SIM_GYR1_SCALE_Z");
+        assert!((v - 0.2).abs() < 1e-6);
+        for (var, class) in [
+            (Var::RollRate, FaultClass::Damage),
+            (Var::Pitch, FaultClass::Drift),
+            (Var::YawRate, FaultClass::Lock),
+            (Var::C2, FaultClass::Scale),
+            (Var::Ax, FaultClass::Scale),
+        ] {
+            assert_eq!(p(var, class), None, "{var} {class}");
+        }
+        // And back: the parameter's label is the fault it was made for.
+        let f = SimFault {
+            param: "SIM_ACC1_BIAS_Z".into(),
+            value: 0.5,
+            at_s: 0.0,
+            for_s: None,
+        };
+        assert_eq!(f.label().unwrap().vars, vec![Var::Az]);
     }
 
     #[test]

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
+use crate::autopilot::demo::run_autopilot_demo;
 use crate::daemon;
 use crate::daemon::config::Config;
 use crate::faults::FaultSpec;
@@ -24,6 +25,8 @@ const MEMORY_SLACK_S: f64 = 3.0;
 /// The fastest the demo is offered at: beyond it the daemon's inference
 /// (one whole window per tick) skips most ticks on a small CPU.
 const MAX_SPEED: f64 = 50.0;
+/// SITL's speed-up when --speed is not given with --autopilot.
+const SITL_SPEED: f64 = 5.0;
 
 /// `uavdiag demo` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -39,10 +42,11 @@ pub struct DemoArgs {
     /// flight; comma-separated or repeated, e.g. roll_rate:damage@60+30.
     #[arg(long, value_name = "SPEC", value_delimiter = ',')]
     pub faults: Vec<FaultSpec>,
-    /// Vehicle time per wall-clock time (10: the 450 s flight takes about
-    /// 45 s); at most 50.
-    #[arg(long, default_value_t = 10.0)]
-    pub speed: f64,
+    /// Vehicle time per wall-clock time (default 10: the 450 s flight takes
+    /// about 45 s; at most 50). With --autopilot, SITL's speed-up (default
+    /// 5, which a 2-core machine keeps up with).
+    #[arg(long)]
+    pub speed: Option<f64>,
     /// Length of the flight, take-off to landing (s). Shorter than 450 s,
     /// the standard sequence keeps the faults that fit.
     #[arg(long, value_name = "SECONDS", default_value_t = demo_score::FLIGHT_S)]
@@ -51,6 +55,12 @@ pub struct DemoArgs {
     /// class and there is no false alarm.
     #[arg(long)]
     pub strict: bool,
+    /// Fly a real autopilot instead of the built-in vehicle: an ArduCopter
+    /// SITL binary (`copter.parm` beside it), e.g. ../shared/sitl/arducopter.
+    /// Gyro/accelerometer biases and gyro scales go in through its SIM_
+    /// parameters, the other faults into the telemetry fields.
+    #[arg(long, value_name = "PATH")]
+    pub autopilot: Option<PathBuf>,
     /// A daemon config file whose [decision] settings the demo's daemon
     /// uses (thresholds, debounce, hysteresis); its link and model are the
     /// demo's own.
@@ -83,11 +93,18 @@ fn no_model_help(path: &Path) -> String {
 /// Checks the arguments and the model and builds the plan and the daemon's
 /// configuration, as `uavdiag demo` runs them.
 pub fn prepare(args: &DemoArgs) -> anyhow::Result<Prepared> {
-    if !(args.speed.is_finite() && args.speed > 0.0 && args.speed <= MAX_SPEED) {
+    let speed = args.speed.unwrap_or(if args.autopilot.is_some() {
+        SITL_SPEED
+    } else {
+        10.0
+    });
+    if !(speed.is_finite() && speed > 0.0 && speed <= MAX_SPEED) {
         anyhow::bail!(
-            "--speed {}: must be more than 0 and at most {MAX_SPEED} (vehicle seconds per wall-clock second)",
-            args.speed
+            "--speed {speed}: must be more than 0 and at most {MAX_SPEED} (vehicle seconds per wall-clock second)"
         );
+    }
+    if let Some(p) = &args.autopilot {
+        crate::autopilot::sitl::locate(p).context("--autopilot")?;
     }
     if !(args.duration.is_finite() && (30.0..=3600.0).contains(&args.duration)) {
         anyhow::bail!("--duration {}: must be 30..3600 s", args.duration);
@@ -140,7 +157,7 @@ pub fn prepare(args: &DemoArgs) -> anyhow::Result<Prepared> {
     cfg.telemetry.rate_hz = model.rate_hz;
     cfg.validate()
         .with_context(|| format!("the daemon's configuration for {}", args.model.display()))?;
-    let mut plan = DemoPlan::new(args.seed, args.speed);
+    let mut plan = DemoPlan::new(args.seed, speed);
     plan.sim.duration_s = args.duration;
     plan.faults = faults;
     plan.tick_hz = model.rate_hz;
@@ -197,9 +214,29 @@ pub fn run_cli(args: DemoArgs) -> anyhow::Result<()> {
         .build()
         .context("starting the async runtime")?;
     let mut out = std::io::stdout();
-    let report = rt.block_on(run_prepared(&prepared, &mut out))?;
-    println!("wall-clock time: {:.1} s", report.wall_s);
-    if args.strict && !report.score.passed() {
+    let (score, wall_s) = match &args.autopilot {
+        Some(autopilot) => {
+            let cfg = prepared.daemon.clone();
+            let daemon = move |url, stop| {
+                let mut cfg: Config = cfg;
+                cfg.link.url = url;
+                daemon::run(cfg, stop)
+            };
+            let r = rt.block_on(run_autopilot_demo(
+                &prepared.plan,
+                autopilot,
+                daemon,
+                &mut out,
+            ))?;
+            (r.score, r.wall_s)
+        }
+        None => {
+            let r = rt.block_on(run_prepared(&prepared, &mut out))?;
+            (r.score, r.wall_s)
+        }
+    };
+    println!("wall-clock time: {wall_s:.1} s");
+    if args.strict && !score.passed() {
         anyhow::bail!("--strict: the diagnosis was not right every time (see the table)");
     }
     Ok(())
