@@ -31,6 +31,9 @@ const LAYERS: &[&[&str]] = &[
     // Vehicles without hardware (they talk to a daemon); the fuzz targets
     // (they drive the daemon's parsers).
     &["vehicle", "fuzzing"],
+    // A real autopilot (ArduPilot SITL) flown, recorded, faulted and scored
+    // (the demo's timeline and score, the vehicle's field faults).
+    &["autopilot"],
     // The subcommands, and the binary that dispatches them.
     &["cli"],
     &["main"],
