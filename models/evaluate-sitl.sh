@@ -61,3 +61,7 @@ for i in "${!FAULTS[@]}"; do
     > "$OUT/sitl-$s.diagnose.txt" 2>&1
   grep -E '^(false alarms|fault )' "$OUT/sitl-$s.diagnose.txt" | sed "s/^/sitl-$s: /"
 done
+right=$(cat "$OUT"/sitl-1[01][0-9].diagnose.txt | grep -c 'right class and variable after')
+var=$(cat "$OUT"/sitl-1[01][0-9].diagnose.txt | grep '^fault ' | grep -c 'right variable after')
+fa=$(cat "$OUT"/sitl-1[01][0-9].diagnose.txt | grep -oE '^false alarms: [0-9]+' | awk '{s+=$3} END {print s+0}')
+echo "SIM_ faults: ${#FAULTS[@]}; right class and variable: $right; right variable: $var; false alarms on these flights: $fa"
