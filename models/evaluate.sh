@@ -48,3 +48,16 @@ if [ "${DEMO:-1}" = 1 ]; then
     grep -E "^(result|false alarms)" "$OUT/demo-seed$s.txt" || true
   done
 fi
+
+# The real autopilot: ArduPilot SITL's held-out healthy flights and its own
+# IMU faults (models/evaluate-sitl.sh records what is missing, then scores),
+# and the demo with SITL as the vehicle.
+AUTOPILOT=${AUTOPILOT:-../shared/sitl/arducopter}
+if [ "${SITL:-1}" = 1 ] && [ -x "$AUTOPILOT" ]; then
+  BIN="$BIN" AUTOPILOT="$AUTOPILOT" models/evaluate-sitl.sh "$MODEL" "$OUT/sitl" | tail -1
+  if "$BIN" demo --model "$MODEL" --autopilot "$AUTOPILOT" --seed 1 --strict > "$OUT/demo-autopilot-seed1.txt" 2>&1; then r=pass; else r=FAIL; fi
+  echo "== demo --autopilot $AUTOPILOT --seed 1 --strict: $r"
+  grep -E "^(result|false alarms)" "$OUT/demo-autopilot-seed1.txt" || true
+else
+  echo "== SITL rows: skipped (SITL=0, or no $AUTOPILOT)"
+fi
