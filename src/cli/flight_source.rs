@@ -135,6 +135,31 @@ pub struct DatasetArgs {
     /// Seed of fault placement.
     #[arg(long, default_value_t = 1)]
     pub fault_seed: u64,
+    /// Fault magnitude, 1 being the paper's (bias k·std, drift slope
+    /// k·0.01, lock at k·std, scale ×(1+0.2k)): K, or LO..HI drawn per fault
+    /// (onboard protocol). SITL's SIM_ faults of the tests are 5-15× std.
+    #[arg(long, value_name = "K|LO..HI", default_value = "1", value_parser = parse_magnitude)]
+    pub magnitude: (f64, f64),
+}
+
+/// `K` or `LO..HI`, 0 < LO <= HI <= 100.
+fn parse_magnitude(s: &str) -> Result<(f64, f64), String> {
+    let num = |t: &str| {
+        t.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("'{t}' is not a number (expected K or LO..HI, e.g. 1..4)"))
+    };
+    let (lo, hi) = match s.split_once("..") {
+        Some((a, b)) => (num(a)?, num(b)?),
+        None => {
+            let k = num(s)?;
+            (k, k)
+        }
+    };
+    if !(lo > 0.0 && lo <= hi && hi <= 100.0) {
+        return Err(format!("'{s}': need 0 < LO <= HI <= 100"));
+    }
+    Ok((lo, hi))
 }
 
 impl DatasetArgs {
@@ -150,6 +175,21 @@ impl DatasetArgs {
             c.faults_per_flight = f;
         }
         c.seed = self.fault_seed;
+        c.magnitude = self.magnitude;
         c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_magnitude_is_one_number_or_a_range() {
+        assert_eq!(parse_magnitude("1"), Ok((1.0, 1.0)));
+        assert_eq!(parse_magnitude("1..4"), Ok((1.0, 4.0)));
+        for bad in ["0", "4..1", "x", "1..", "-1..2", "1..200"] {
+            assert!(parse_magnitude(bad).is_err(), "{bad}");
+        }
     }
 }
