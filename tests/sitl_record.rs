@@ -84,25 +84,22 @@ fn a_recorded_sitl_flight_imports_and_its_fault_is_scored() {
 
 #[test]
 fn record_refuses_a_bad_fault_and_a_missing_autopilot() {
-    let (ok, _, err) = uavdiag(&[
+    let base = [
         "record",
         "--autopilot",
         "/nonexistent/arducopter",
         "--out",
         "/tmp/x.tlog",
-        "--fault",
-        "SIM_GYR1_BIAS_X=0.2",
-    ]);
-    assert!(!ok && err.contains("no '@AT'"), "{err}");
-    let (ok, _, err) = uavdiag(&[
-        "record",
-        "--autopilot",
-        "/nonexistent/arducopter",
-        "--out",
-        "/tmp/x.tlog",
-    ]);
-    assert!(
-        !ok && err.contains("no ArduPilot SITL binary at /nonexistent/arducopter"),
-        "{err}"
-    );
+    ];
+    for (extra, why) in [
+        (&["--fault", "SIM_GYR1_BIAS_X=0.2"][..], "no '@AT'"),
+        (
+            &[][..],
+            "no ArduPilot SITL binary at /nonexistent/arducopter",
+        ),
+    ] {
+        let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+        let (ok, _, err) = uavdiag(&args);
+        assert!(!ok && err.contains(why), "{args:?}: {err}");
+    }
 }

@@ -28,10 +28,9 @@ use super::ground_station::GroundStation;
 use super::scripted_flight::{self, FlightHooks};
 use super::sim_fault::sim_param_for;
 use super::sitl::Sitl;
-use crate::daemon::status_client;
 use crate::diagnosis::status::StatusReport;
 use crate::faults::FaultSpec;
-use crate::vehicle::demo::{DemoPlan, Shutdown};
+use crate::vehicle::demo::{free_udp_port, status_then_stop, write_status, DemoPlan, Shutdown};
 use crate::vehicle::demo_score::{self, Announcement, Score};
 use crate::vehicle::demo_timeline::Timeline;
 use crate::vehicle::field_faults::FieldFaults;
@@ -40,8 +39,6 @@ use crate::vehicle::field_faults::FieldFaults;
 const MEASURE_BEFORE_S: f64 = 2.0;
 /// After landing, how long the daemon's last messages may take to arrive.
 const TAIL: Duration = Duration::from_millis(500);
-const STOP_TIMEOUT: Duration = Duration::from_secs(10);
-const DAEMON_COMPONENT: u8 = 191;
 /// The flight clock starts at arming; the legs end this much before the
 /// planned flight time, which leaves the take-off in it.
 const TAKEOFF_S: f64 = 10.0;
@@ -161,12 +158,6 @@ impl FlightHooks for DemoFaults<'_> {
         self.texts_seen = texts.len();
         Ok(())
     }
-}
-
-/// A free UDP port on 127.0.0.1 for the daemon's `udpin`.
-fn free_udp_port() -> anyhow::Result<u16> {
-    let s = std::net::UdpSocket::bind("127.0.0.1:0").context("binding 127.0.0.1:0")?;
-    Ok(s.local_addr()?.port())
 }
 
 /// Runs the demo against the SITL binary `autopilot` with `diagnoser` as
@@ -291,26 +282,7 @@ where
     }
     let daemon_heard = timeline.daemon_heard();
     let announcements = timeline.into_announcements();
-    let status = match plan.status_timeout {
-        Some(timeout) => Some(
-            status_client::query(
-                &format!("udpout:127.0.0.1:{port}"),
-                timeout,
-                (0, DAEMON_COMPONENT),
-                None,
-            )
-            .await
-            .map_err(|e| e.to_string()),
-        ),
-        None => None,
-    };
-    let _ = stop_daemon.send(());
-    match tokio::time::timeout(STOP_TIMEOUT, daemon).await {
-        Ok(Ok(Ok(()))) => {}
-        Ok(Ok(Err(e))) => return Err(e.context("the daemon failed while stopping")),
-        Ok(Err(e)) => anyhow::bail!("the daemon task failed: {e}"),
-        Err(_) => anyhow::bail!("the daemon did not stop within {STOP_TIMEOUT:?}"),
-    }
+    let status = status_then_stop(port, plan.status_timeout, stop_daemon, daemon).await?;
     if !daemon_heard {
         anyhow::bail!("nothing was heard from the daemon: the link through SITL did not work");
     }
@@ -336,16 +308,7 @@ where
         };
         writeln!(out, "  {} {}: through {how}", f.class, f.var)?;
     }
-    match &status {
-        Some(Ok(r)) => {
-            writeln!(out, "\nthe daemon's status after the flight:")?;
-            for line in r.render().lines() {
-                writeln!(out, "  {line}")?;
-            }
-        }
-        Some(Err(e)) => writeln!(out, "\nthe daemon's status after the flight: {e}")?,
-        None => {}
-    }
+    write_status(out, &status)?;
     writeln!(out)?;
     write!(out, "{}", demo_score::table(&score))?;
     drop(gs);

@@ -92,9 +92,61 @@ pub struct DemoReport {
 
 /// A free UDP port on 127.0.0.1 for the daemon's `udpin` (bound and
 /// released: the daemon takes a connection string, not a socket).
-fn free_udp_port() -> anyhow::Result<u16> {
+pub fn free_udp_port() -> anyhow::Result<u16> {
     let s = std::net::UdpSocket::bind("127.0.0.1:0").context("binding 127.0.0.1:0")?;
     Ok(s.local_addr()?.port())
+}
+
+/// After the flight, while the daemon still runs: its status asked the way
+/// a ground station asks (`uavdiag status` on its `udpin` port; how its
+/// inference kept up), then the daemon stopped (`stop`) and awaited.
+pub async fn status_then_stop(
+    port: u16,
+    timeout: Option<Duration>,
+    stop: oneshot::Sender<()>,
+    daemon: tokio::task::JoinHandle<anyhow::Result<()>>,
+) -> anyhow::Result<Option<Result<StatusReport, String>>> {
+    let status = match timeout {
+        Some(timeout) => Some(
+            status_client::query(
+                &format!("udpout:127.0.0.1:{port}"),
+                timeout,
+                (0, DAEMON_COMPONENT),
+                None,
+            )
+            .await
+            .map_err(|e| e.to_string()),
+        ),
+        None => None,
+    };
+    let _ = stop.send(());
+    match tokio::time::timeout(STOP_TIMEOUT, daemon).await {
+        Ok(Ok(Ok(()))) => Ok(status),
+        Ok(Ok(Err(e))) => Err(e.context("the daemon failed while stopping")),
+        Ok(Err(e)) => anyhow::bail!("the daemon task failed: {e}"),
+        Err(_) => anyhow::bail!("the daemon did not stop within {STOP_TIMEOUT:?}"),
+    }
+}
+
+/// The status `status_then_stop` got, as `uavdiag status` shows it.
+pub fn write_status(
+    out: &mut (dyn Write + Send),
+    status: &Option<Result<StatusReport, String>>,
+) -> std::io::Result<()> {
+    match status {
+        Some(Ok(r)) => {
+            writeln!(
+                out,
+                "\nthe daemon's status after the flight (as `uavdiag status` shows it):"
+            )?;
+            for line in r.render().lines() {
+                writeln!(out, "  {line}")?;
+            }
+        }
+        Some(Err(e)) => writeln!(out, "\nthe daemon's status after the flight: {e}")?,
+        None => {}
+    }
+    Ok(())
 }
 
 /// Runs the demo with `diagnoser` as the daemon: it is given the connection
@@ -216,28 +268,7 @@ where
     }
     let daemon_heard = timeline.daemon_heard();
     let announcements = timeline.into_announcements();
-    // Asked the way a ground station asks (`uavdiag status`), while the
-    // daemon still runs: how its inference kept up.
-    let status = match plan.status_timeout {
-        Some(timeout) => Some(
-            status_client::query(
-                &format!("udpout:127.0.0.1:{port}"),
-                timeout,
-                (0, DAEMON_COMPONENT),
-                None,
-            )
-            .await
-            .map_err(|e| e.to_string()),
-        ),
-        None => None,
-    };
-    let _ = stop_daemon.send(());
-    match tokio::time::timeout(STOP_TIMEOUT, daemon).await {
-        Ok(Ok(Ok(()))) => {}
-        Ok(Ok(Err(e))) => return Err(e.context("the daemon failed while stopping")),
-        Ok(Err(e)) => anyhow::bail!("the daemon task failed: {e}"),
-        Err(_) => anyhow::bail!("the daemon did not stop within {STOP_TIMEOUT:?}"),
-    }
+    let status = status_then_stop(port, plan.status_timeout, stop_daemon, daemon).await?;
     if !daemon_heard {
         anyhow::bail!(
             "nothing was heard from the daemon during the {flight_s:.0} s flight: \
@@ -263,19 +294,7 @@ where
     for (c, n) in &vehicle_summary.commands {
         writeln!(out, "  daemon asked: {c} ×{n}")?;
     }
-    match &status {
-        Some(Ok(r)) => {
-            writeln!(
-                out,
-                "\nthe daemon's status after the flight (as `uavdiag status` shows it):"
-            )?;
-            for line in r.render().lines() {
-                writeln!(out, "  {line}")?;
-            }
-        }
-        Some(Err(e)) => writeln!(out, "\nthe daemon's status after the flight: {e}")?,
-        None => {}
-    }
+    write_status(out, &status)?;
     writeln!(out)?;
     write!(out, "{}", demo_score::table(&score))?;
     Ok(DemoReport {
