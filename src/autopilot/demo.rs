@@ -30,15 +30,15 @@ use super::sim_fault::sim_param_for;
 use super::sitl::Sitl;
 use crate::diagnosis::status::StatusReport;
 use crate::faults::FaultSpec;
-use crate::vehicle::demo::{free_udp_port, status_then_stop, write_status, DemoPlan, Shutdown};
+use crate::vehicle::demo::{
+    free_udp_port, hear_the_tail, status_then_stop, write_status, DemoPlan, Shutdown,
+};
 use crate::vehicle::demo_score::{self, Announcement, Score};
 use crate::vehicle::demo_timeline::Timeline;
 use crate::vehicle::field_faults::FieldFaults;
 
 /// Faults are sized this long before the first onset, on the flight so far.
 const MEASURE_BEFORE_S: f64 = 2.0;
-/// After landing, how long the daemon's last messages may take to arrive.
-const TAIL: Duration = Duration::from_millis(500);
 /// The flight clock starts at arming; the legs end this much before the
 /// planned flight time, which leaves the take-off in it.
 const TAKEOFF_S: f64 = 10.0;
@@ -271,15 +271,7 @@ where
     }
     let injections = hooks.injections.clone();
     let flown = result.context("the SITL flight")?;
-    timeline.clock(out, f64::INFINITY, flight_s)?;
-    let tail = tokio::time::sleep(TAIL);
-    tokio::pin!(tail);
-    loop {
-        tokio::select! {
-            _ = &mut tail => break,
-            Some(h) = heard.recv() => timeline.heard(out, h.flight_s, &h.header, &h.message)?,
-        }
-    }
+    hear_the_tail(out, &mut timeline, &mut heard, flight_s).await?;
     let daemon_heard = timeline.daemon_heard();
     let announcements = timeline.into_announcements();
     let status = status_then_stop(port, plan.status_timeout, stop_daemon, daemon).await?;

@@ -31,14 +31,8 @@ use crate::link::datagram::frames_of;
 use crate::logs::import::{series_from_messages, ImportConfig};
 use crate::variables::N_VARS;
 use crate::vehicle::field_faults::FieldFaults;
-
-/// A message of the daemon, as it crossed the relay.
-#[derive(Debug, Clone)]
-pub struct Heard {
-    pub flight_s: f64,
-    pub header: MavHeader,
-    pub message: MavMessage,
-}
+/// A message of the daemon as it crossed the relay, at flight time.
+pub use crate::vehicle::sim_vehicle::Heard;
 
 #[derive(Default)]
 struct State {

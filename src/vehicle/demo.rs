@@ -18,7 +18,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 use super::demo_score::{self, Announcement, Score};
 use super::demo_timeline::Timeline;
 use super::link::VehicleLink;
-use super::sim_vehicle::{self, SimRunSummary, SimVehicleConfig, VehicleObserver};
+use super::sim_vehicle::{self, Heard, SimRunSummary, SimVehicleConfig, VehicleObserver};
 use crate::daemon::status_client;
 use crate::diagnosis::status::StatusReport;
 use crate::faults::FaultSpec;
@@ -95,6 +95,25 @@ pub struct DemoReport {
 pub fn free_udp_port() -> anyhow::Result<u16> {
     let s = std::net::UdpSocket::bind("127.0.0.1:0").context("binding 127.0.0.1:0")?;
     Ok(s.local_addr()?.port())
+}
+
+/// The flight is over at `flight_s`: the injections left, and what the
+/// daemon sent that is still on its way (it counts).
+pub async fn hear_the_tail(
+    out: &mut (dyn Write + Send),
+    timeline: &mut Timeline<'_>,
+    heard: &mut mpsc::UnboundedReceiver<Heard>,
+    flight_s: f64,
+) -> std::io::Result<()> {
+    timeline.clock(out, f64::INFINITY, flight_s)?;
+    let tail = tokio::time::sleep(TAIL);
+    tokio::pin!(tail);
+    loop {
+        tokio::select! {
+            _ = &mut tail => return Ok(()),
+            Some(h) = heard.recv() => timeline.heard(out, h.flight_s, &h.header, &h.message)?,
+        }
+    }
 }
 
 /// After the flight, while the daemon still runs: its status asked the way
@@ -256,16 +275,7 @@ where
             return Err(anyhow::anyhow!("the vehicle task failed: {e}"));
         }
     };
-    timeline.clock(out, f64::INFINITY, flight_s)?;
-    // Messages already on their way still count.
-    let tail = tokio::time::sleep(TAIL);
-    tokio::pin!(tail);
-    loop {
-        tokio::select! {
-            _ = &mut tail => break,
-            Some(h) = heard.recv() => timeline.heard(out, h.flight_s, &h.header, &h.message)?,
-        }
-    }
+    hear_the_tail(out, &mut timeline, &mut heard, flight_s).await?;
     let daemon_heard = timeline.daemon_heard();
     let announcements = timeline.into_announcements();
     let status = status_then_stop(port, plan.status_timeout, stop_daemon, daemon).await?;
