@@ -21,6 +21,7 @@ export RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-1}
 BIN=${BIN:-target/release/uavdiag}
 [ -x "$BIN" ] || cargo build --release
 mkdir -p "$OUT" "$SITL"
+. models/log-figures.sh
 FAULTS=(SIM_GYR1_BIAS_X=0.2 SIM_GYR1_BIAS_Y=0.2 SIM_GYR1_BIAS_Z=0.2
         SIM_ACC1_BIAS_X=1 SIM_ACC1_BIAS_Y=1 SIM_ACC1_BIAS_Z=1
         SIM_GYR1_SCALE_X=0.3 SIM_GYR1_SCALE_Y=0.3 SIM_GYR1_SCALE_Z=0.3
@@ -38,18 +39,9 @@ echo "## held-out healthy SITL flights (seeds 17..32)"
 printf '%-14s %8s %8s %9s %9s %14s\n' flight armed_s reports accuracy variable healthy_alarms
 tot_reports=0
 for s in $(seq 17 32); do
-  log="$SITL/sitl-$s.tlog"
-  "$BIN" diagnose "$log" --model "$MODEL" > "$OUT/sitl-$s.diagnose.txt" 2>&1
-  reports=$(grep -oE '[0-9]+ fault report' "$OUT/sitl-$s.diagnose.txt" | grep -oE '^[0-9]+')
+  log_figures "$BIN" "$MODEL" "$SITL/sitl-$s.tlog" "$OUT/sitl-$s"
   tot_reports=$((tot_reports + ${reports:-0}))
-  armed=$("$BIN" inspect "$log" | grep -oE '^arming: +[0-9]+' | grep -oE '[0-9]+$')
-  "$BIN" eval "$MODEL" --flights 0 --log "$log" --faults-per-flight 20 --fault-seed 30000 \
-    --json "$OUT/sitl-$s.eval.json" > "$OUT/sitl-$s.eval.txt" 2>&1
-  acc=$(grep -m1 -oE '^accuracy [0-9.]+' "$OUT/sitl-$s.eval.txt" | grep -oE '[0-9.]+$')
-  var=$(grep -m1 -oE '^faulty-variable accuracy [0-9.]+' "$OUT/sitl-$s.eval.txt" | grep -oE '[0-9.]+$')
-  alarms=$(grep -m1 -oE 'healthy windows alarmed above threshold: [0-9]+' "$OUT/sitl-$s.eval.txt" | grep -oE '[0-9]+$')
-  healthy=$(awk '/^  *healthy +[0-9]+ +[0-9.]+ +[0-9.]+ +[0-9.]+$/ {print $2; exit}' "$OUT/sitl-$s.eval.txt")
-  printf '%-14s %8s %8s %9s %9s %14s\n' "sitl-$s" "$(awk "BEGIN{print ${armed:-0}/10}")" "${reports:-?}" "${acc:-?}" "${var:-?}" "${alarms:-?} of ${healthy:-?}"
+  printf '%-14s %8s %8s %9s %9s %14s\n' "sitl-$s" "$armed_s" "${reports:-?}" "${acc:-?}" "${var:-?}" "${alarms:-?} of ${healthy:-?}"
 done
 echo "fault reports on the 16 healthy flights: $tot_reports"
 
