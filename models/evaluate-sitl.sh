@@ -37,13 +37,14 @@ for i in "${!FAULTS[@]}"; do record $((101 + i)) 100 --fault "${FAULTS[$i]}@40+4
 
 echo "## held-out healthy SITL flights (seeds 17..32)"
 printf '%-14s %8s %8s %9s %9s %14s\n' flight armed_s reports accuracy variable healthy_alarms
-tot_reports=0
 for s in $(seq 17 32); do
   log_figures "$BIN" "$MODEL" "$SITL/sitl-$s.tlog" "$OUT/sitl-$s"
-  tot_reports=$((tot_reports + ${reports:-0}))
   printf '%-14s %8s %8s %9s %9s %14s\n' "sitl-$s" "$armed_s" "${reports:-?}" "${acc:-?}" "${var:-?}" "${alarms:-?} of ${healthy:-?}"
-done
-echo "fault reports on the 16 healthy flights: $tot_reports"
+done | tee "$OUT/healthy-table.txt"
+echo "fault reports on the 16 healthy flights: $(awk '{s += $3} END {print s + 0}' "$OUT/healthy-table.txt")"
+awk '/^sitl-/ && NF == 8 {n++; a += $4; v += $5; al += $6; h += $8}
+     END {if (n) printf "mean window accuracy %.4f, faulty variable %.4f, healthy windows alarmed %d of %d\n", a/n, v/n, al, h}' \
+  "$OUT/healthy-table.txt"
 
 echo
 echo "## SIM_ faults on IMU1 (one flight each, 40 s after take-off, for 40 s)"
