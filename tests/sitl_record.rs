@@ -103,3 +103,46 @@ fn record_refuses_a_bad_fault_and_a_missing_autopilot() {
         assert!(!ok && err.contains(why), "{args:?}: {err}");
     }
 }
+
+/// The SITL-trained file (`models/stdgcn-sitl.safetensors`, trained on
+/// recorded seeds 1..16) on a fresh healthy SITL flight of another seed,
+/// through the daemon's own decision (`diagnose`): no fault report. The
+/// default file's reports on the same flight are printed beside it.
+#[test]
+fn the_sitl_trained_model_raises_nothing_on_a_fresh_healthy_sitl_flight() {
+    let dir = TempDir::new("record-healthy");
+    let tlog = dir.file("h.tlog");
+    let sitl = common::sitl::binary();
+    let (ok, out, err) = uavdiag(&[
+        "record",
+        "--autopilot",
+        sitl.to_str().unwrap(),
+        "--out",
+        tlog.to_str().unwrap(),
+        "--seed",
+        "40",
+        "--duration",
+        "90",
+    ]);
+    assert!(ok, "record failed:\n{out}\n{err}");
+    let reports = |model: &str| {
+        let (ok, out, err) = uavdiag(&["diagnose", tlog.to_str().unwrap(), "--model", model]);
+        assert!(ok, "{out}\n{err}");
+        let n: usize = out
+            .lines()
+            .last()
+            .and_then(|l| l.split(", ").last())
+            .and_then(|l| l.strip_suffix(" fault report(s)"))
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no report count in:\n{out}"));
+        (n, out)
+    };
+    let (default_n, _) = reports("models/stdgcn.safetensors");
+    eprintln!("default model: {default_n} fault reports on the healthy SITL flight");
+    let (n, text) = reports("models/stdgcn-sitl.safetensors");
+    assert_eq!(
+        n, 0,
+        "the SITL-trained model raised faults on a healthy flight:\n{text}"
+    );
+    assert!(text.contains("healthy"), "never healthy:\n{text}");
+}

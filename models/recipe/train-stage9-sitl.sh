@@ -34,7 +34,7 @@ LOGS=()
 for s in $(seq 1 16); do LOGS+=(--train-log "$SITL/sitl-$s.tlog"); done
 RAYON_NUM_THREADS=1 CANDLE_NUM_THREADS=1 "$BIN" train --init "$INIT" --node-bias --stuck-zero \
   --flights 12 --seed 90000 --duration 120 --val-fraction 1.0 \
-  --epoch-flights 16 --epoch-seed "${EPOCH_SEED:-11000000}" --epoch-domain "${DOMAIN:-mixed}" "${LOGS[@]}" \
+  --epoch-flights "${EPOCH_FLIGHTS:-16}" --epoch-seed "${EPOCH_SEED:-11000000}" --epoch-domain "${DOMAIN:-mixed}" "${LOGS[@]}" \
   --stride 50 --healthy-stride 50 --faults-per-flight 10 --healthy-ratio 1.5 \
   --epochs "${EPOCHS:-24}" --patience 0 --lr "${LR:-3e-4}" --warmup 50 --min-lr-ratio 0.05 --clip 1 \
   --node-loss 0.5 --scale-orders --calibrate \
