@@ -547,9 +547,10 @@ fn uavdiag_runs_against_ardupilot_sitl() {
 
 /// The detection target of issues 13 and 17 on the same flight.
 #[test]
-#[ignore = "target of issues 13/17: the shipped model does not transfer to SITL telemetry \
-            (measured on replayed SITL flights: 0 of 14 faults found, 39-49 false alarms per \
-            healthy flight); run with --ignored to measure"]
+#[ignore = "target of issues 13/17: the default model does not transfer to SITL telemetry \
+            (models/evaluate-sitl.sh: 316 fault reports on 16 healthy SITL flights, 0 of 11 \
+            SIM_ faults right; models/stdgcn-sitl.safetensors: 0 reports, 3 of 11, found \
+            in 15-40 s where ArduPilot switches lanes in 2-4 s); run with --ignored to measure"]
 fn uavdiag_finds_a_sitl_gyro_bias_without_false_alarms() {
     let flight = fly(FAULT);
     let ctx = flight.context();
