@@ -11,25 +11,31 @@ use common::tempdir::TempDir;
 use uavdiag::autopilot::sidecar::Sidecar;
 use uavdiag::logs::import::{import_file, ImportConfig};
 
-#[test]
-fn a_recorded_sitl_flight_imports_and_its_fault_is_scored() {
-    let dir = TempDir::new("record");
-    let tlog = dir.file("f.tlog");
+/// `uavdiag record` of seed `seed` for `duration` s into `tlog`; its stdout.
+fn record(tlog: &std::path::Path, seed: &str, duration: &str, extra: &[&str]) -> String {
     let sitl = common::sitl::binary();
-    let (ok, out, err) = uavdiag(&[
+    let mut args = vec![
         "record",
         "--autopilot",
         sitl.to_str().unwrap(),
         "--out",
         tlog.to_str().unwrap(),
         "--seed",
-        "3",
+        seed,
         "--duration",
-        "30",
-        "--fault",
-        "SIM_ACC1_BIAS_Z=2@10+10",
-    ]);
+        duration,
+    ];
+    args.extend(extra);
+    let (ok, out, err) = uavdiag(&args);
     assert!(ok, "record failed:\n{out}\n{err}");
+    out
+}
+
+#[test]
+fn a_recorded_sitl_flight_imports_and_its_fault_is_scored() {
+    let dir = TempDir::new("record");
+    let tlog = dir.file("f.tlog");
+    let out = record(&tlog, "3", "30", &["--fault", "SIM_ACC1_BIAS_Z=2@10+10"]);
     assert!(out.contains("1 fault(s)"), "{out}");
 
     // What was flown: armed, airborne, the fault set 10 s after take-off
@@ -112,19 +118,7 @@ fn record_refuses_a_bad_fault_and_a_missing_autopilot() {
 fn the_sitl_trained_model_raises_nothing_on_a_fresh_healthy_sitl_flight() {
     let dir = TempDir::new("record-healthy");
     let tlog = dir.file("h.tlog");
-    let sitl = common::sitl::binary();
-    let (ok, out, err) = uavdiag(&[
-        "record",
-        "--autopilot",
-        sitl.to_str().unwrap(),
-        "--out",
-        tlog.to_str().unwrap(),
-        "--seed",
-        "40",
-        "--duration",
-        "90",
-    ]);
-    assert!(ok, "record failed:\n{out}\n{err}");
+    record(&tlog, "40", "90", &[]);
     let reports = |model: &str| {
         let (ok, out, err) = uavdiag(&["diagnose", tlog.to_str().unwrap(), "--model", model]);
         assert!(ok, "{out}\n{err}");

@@ -20,7 +20,6 @@ use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use tokio::sync::oneshot;
 
 use super::fault_relay::FaultRelay;
 use super::flight_plan::FlightPlan;
@@ -31,7 +30,8 @@ use super::sitl::Sitl;
 use crate::diagnosis::status::StatusReport;
 use crate::faults::FaultSpec;
 use crate::vehicle::demo::{
-    free_udp_port, hear_the_tail, status_then_stop, write_status, DemoPlan, Shutdown,
+    free_udp_port, hear_the_tail, spawn_daemon, status_then_stop, write_planned, write_status,
+    DemoPlan, Shutdown,
 };
 use crate::vehicle::demo_score::{self, Announcement, Score};
 use crate::vehicle::demo_timeline::Timeline;
@@ -196,21 +196,8 @@ where
         plan.speed,
         relay.autopilot_port()
     )?;
-    for f in &plan.faults {
-        writeln!(
-            out,
-            "  fault planned: {} on {} from {:.0} s to {:.0} s after arming",
-            f.class,
-            f.var,
-            f.onset_s,
-            f.end_s()
-        )?;
-    }
-    let (stop_daemon, daemon_stop) = oneshot::channel::<()>();
-    let shutdown: Shutdown = Box::pin(async move {
-        let _ = daemon_stop.await;
-    });
-    let mut daemon = tokio::spawn(diagnoser(daemon_url, shutdown));
+    write_planned(out, &plan.faults, " after arming")?;
+    let (stop_daemon, mut daemon) = spawn_daemon(diagnoser, daemon_url);
 
     let url = format!("tcpout:127.0.0.1:{}", sitl.serial0_port());
     let mut gs =

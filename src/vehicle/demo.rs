@@ -97,6 +97,44 @@ pub fn free_udp_port() -> anyhow::Result<u16> {
     Ok(s.local_addr()?.port())
 }
 
+/// The planned faults, one line each (`clock`: what their times count from).
+pub fn write_planned(
+    out: &mut (dyn Write + Send),
+    faults: &[FaultSpec],
+    clock: &str,
+) -> std::io::Result<()> {
+    for f in faults {
+        writeln!(
+            out,
+            "  fault planned: {} on {} from {:.0} s to {:.0} s{clock}",
+            f.class,
+            f.var,
+            f.onset_s,
+            f.end_s()
+        )?;
+    }
+    Ok(())
+}
+
+/// Starts `diagnoser` on `url` as a task; the sender stops it.
+pub fn spawn_daemon<D, F>(
+    diagnoser: D,
+    url: String,
+) -> (
+    oneshot::Sender<()>,
+    tokio::task::JoinHandle<anyhow::Result<()>>,
+)
+where
+    D: FnOnce(String, Shutdown) -> F,
+    F: Future<Output = anyhow::Result<()>> + Send + 'static,
+{
+    let (stop, stopped) = oneshot::channel::<()>();
+    let shutdown: Shutdown = Box::pin(async move {
+        let _ = stopped.await;
+    });
+    (stop, tokio::spawn(diagnoser(url, shutdown)))
+}
+
 /// The flight is over at `flight_s`: the injections left, and what the
 /// daemon sent that is still on its way (it counts).
 pub async fn hear_the_tail(
@@ -198,22 +236,8 @@ where
             "as fast as possible".into()
         }
     )?;
-    for f in &plan.faults {
-        writeln!(
-            out,
-            "  fault planned: {} on {} from {:.0} s to {:.0} s",
-            f.class,
-            f.var,
-            f.onset_s,
-            f.end_s()
-        )?;
-    }
-
-    let (stop_daemon, daemon_stop) = oneshot::channel::<()>();
-    let shutdown: Shutdown = Box::pin(async move {
-        let _ = daemon_stop.await;
-    });
-    let mut daemon = tokio::spawn(diagnoser(daemon_url, shutdown));
+    write_planned(out, &plan.faults, "")?;
+    let (stop_daemon, mut daemon) = spawn_daemon(diagnoser, daemon_url);
 
     let link = VehicleLink::open(&vehicle_url).await?;
     let (heard_tx, mut heard) = mpsc::unbounded_channel();
