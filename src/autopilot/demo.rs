@@ -30,8 +30,8 @@ use super::sitl::Sitl;
 use crate::diagnosis::status::StatusReport;
 use crate::faults::FaultSpec;
 use crate::vehicle::demo::{
-    free_udp_port, hear_the_tail, spawn_daemon, status_then_stop, write_planned, write_status,
-    DemoPlan, Shutdown,
+    ended_during_flight, free_udp_port, hear_the_tail, spawn_daemon, status_then_stop,
+    write_planned, write_status, DemoPlan, Shutdown,
 };
 use crate::vehicle::demo_score::{self, Announcement, Score};
 use crate::vehicle::demo_timeline::Timeline;
@@ -231,13 +231,7 @@ where
         loop {
             tokio::select! {
                 r = &mut fly => break r,
-                r = &mut daemon => {
-                    return match r {
-                        Ok(Ok(())) => Err(anyhow::anyhow!("the daemon stopped during the flight")),
-                        Ok(Err(e)) => Err(e.context("the daemon failed")),
-                        Err(e) => Err(anyhow::anyhow!("the daemon task failed: {e}")),
-                    };
-                }
+                r = &mut daemon => return Err(ended_during_flight(r)),
                 Some(h) = heard.recv() => {
                     timeline.clock(out, h.flight_s, flight_s)?;
                     timeline.heard(out, h.flight_s, &h.header, &h.message)?;

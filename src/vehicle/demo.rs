@@ -116,6 +116,15 @@ pub fn write_planned(
     Ok(())
 }
 
+/// Why a daemon task that ended before the flight did is an error.
+pub fn ended_during_flight(r: Result<anyhow::Result<()>, tokio::task::JoinError>) -> anyhow::Error {
+    match r {
+        Ok(Ok(())) => anyhow::anyhow!("the daemon stopped during the flight"),
+        Ok(Err(e)) => e.context("the daemon failed"),
+        Err(e) => anyhow::anyhow!("the daemon task failed: {e}"),
+    }
+}
+
 /// Starts `diagnoser` on `url` as a task; the sender stops it.
 pub fn spawn_daemon<D, F>(
     diagnoser: D,
@@ -271,11 +280,7 @@ where
                 // The daemon ended during the flight: nothing to demonstrate.
                 let _ = stop_vehicle.send(());
                 let _ = (&mut vehicle).await;
-                return match r {
-                    Ok(Ok(())) => Err(anyhow::anyhow!("the daemon stopped during the flight")),
-                    Ok(Err(e)) => Err(e.context("the daemon failed")),
-                    Err(e) => Err(anyhow::anyhow!("the daemon task failed: {e}")),
-                };
+                return Err(ended_during_flight(r));
             }
             Some(h) = heard.recv() => {
                 // Injections up to now first, so the lines stay in time order.
