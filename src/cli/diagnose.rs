@@ -8,6 +8,9 @@
 //! output is a timeline, one line per change of diagnosis, and optionally a
 //! PNG of it.
 //!
+//! A flight recorded by `uavdiag record` can be scored against the SIM_
+//! faults it flew (`--recorded-faults`, `autopilot::fault_score`).
+//!
 //! Arming: in a .tlog the autopilot's HEARTBEATs say when the vehicle was
 //! armed, and disarmed stretches are IDLE as they are live. DataFlash logs
 //! carry no HEARTBEAT: every tick is diagnosed.
