@@ -12,7 +12,7 @@ use std::path::Path;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageReadError;
-use mavlink::{MavHeader, MavlinkReader, Message};
+use mavlink::MavlinkReader;
 
 use crate::daemon::config::Config;
 use crate::daemon::requests::StreamRequester;
@@ -20,6 +20,7 @@ use crate::daemon::telemetry_pipeline;
 use crate::diagnosis::diagnostician::Diagnostician;
 use crate::diagnosis::pacing::NamedValuePacer;
 use crate::link::backoff::Backoff;
+use crate::link::frame;
 use crate::link::identity::{Identity, Origin};
 use crate::logs::import::{self, ImportConfig, LogFormat};
 use crate::model::weights;
@@ -103,12 +104,8 @@ pub fn mavlink_pipeline(bytes: &[u8]) {
             // The end of the bytes (the only I/O error a slice gives).
             Err(MessageReadError::Io(_)) => break,
         };
-        let header = MavHeader {
-            system_id: raw.system_id(),
-            component_id: raw.component_id(),
-            sequence: raw.sequence(),
-        };
-        let Ok(msg) = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) else {
+        let header = frame::header(&raw);
+        let Ok(msg) = frame::message(&raw) else {
             continue;
         };
         if identity.classify(&header, &msg).0 != Origin::Autopilot {

@@ -21,13 +21,14 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use anyhow::Context;
 use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkVersion, Message};
+use mavlink::{MavHeader, MavlinkVersion};
 use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use crate::daemon::requests::boot_time_ms;
 use crate::link::datagram::frames_of;
+use crate::link::frame;
 use crate::logs::import::{series_from_messages, ImportConfig};
 use crate::variables::N_VARS;
 use crate::vehicle::field_faults::FieldFaults;
@@ -138,21 +139,6 @@ impl Drop for FaultRelay {
     }
 }
 
-fn raw_bytes(raw: &MAVLinkMessageRaw) -> &[u8] {
-    match raw {
-        MAVLinkMessageRaw::V1(r) => r.raw_bytes(),
-        MAVLinkMessageRaw::V2(r) => r.raw_bytes(),
-    }
-}
-
-fn header_of(raw: &MAVLinkMessageRaw) -> MavHeader {
-    MavHeader {
-        system_id: raw.system_id(),
-        component_id: raw.component_id(),
-        sequence: raw.sequence(),
-    }
-}
-
 /// The vehicle time a message carries (ms), IMU and servo messages included.
 fn vehicle_ms(msg: &MavMessage) -> Option<u32> {
     match msg {
@@ -176,15 +162,15 @@ async fn relay_up(up: Arc<UdpSocket>, down: Arc<UdpSocket>, state: Arc<Mutex<Sta
             let mut s = lock(&state);
             s.autopilot = Some(from);
             for raw in frames_of(&buf[..n]) {
-                let parsed = MavMessage::parse(raw.version(), raw.message_id(), raw.payload());
+                let parsed = frame::message(&raw);
                 let Ok(mut msg) = parsed else {
-                    out.extend_from_slice(raw_bytes(&raw));
+                    out.extend_from_slice(frame::bytes(&raw));
                     continue;
                 };
                 if let Some(t) = vehicle_ms(&msg) {
                     s.latest_ms = s.latest_ms.max(t);
                 }
-                let header = header_of(&raw);
+                let header = frame::header(&raw);
                 if s.keeping {
                     s.kept.push((header, msg.clone()));
                 }
@@ -196,7 +182,7 @@ async fn relay_up(up: Arc<UdpSocket>, down: Arc<UdpSocket>, state: Arc<Mutex<Sta
                 {
                     s.faulted += 1;
                 } else {
-                    out.extend_from_slice(raw_bytes(&raw));
+                    out.extend_from_slice(frame::bytes(&raw));
                 }
             }
         }
@@ -222,10 +208,10 @@ async fn relay_down(
             (s.autopilot, s.flight_s())
         };
         for raw in frames_of(&buf[..n]) {
-            if let Ok(message) = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+            if let Ok(message) = frame::message(&raw) {
                 let _ = heard.send(Heard {
                     flight_s,
-                    header: header_of(&raw),
+                    header: frame::header(&raw),
                     message,
                 });
             }

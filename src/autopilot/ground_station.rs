@@ -11,7 +11,7 @@
 //! the vehicle time it gave up at.
 
 use std::io::Write;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context};
@@ -19,12 +19,12 @@ use mavlink::dialects::ardupilotmega::{
     MavCmd, MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult, PositionTargetTypemask,
     COMMAND_LONG_DATA, PARAM_SET_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
-use mavlink::{MAVLinkMessageRaw, MavHeader, Message};
+use mavlink::{MavHeader, Message};
 use tokio::sync::{oneshot, watch};
 use tokio::task::JoinHandle;
 
 use crate::daemon::requests::{boot_time_ms, set_message_interval};
-use crate::link::{transport::Transport, Connection, Endpoint};
+use crate::link::{frame, transport::Transport, Connection, Endpoint};
 use crate::logs::tlog::TlogWriter;
 use crate::telemetry::arming::heartbeat_armed;
 
@@ -44,7 +44,6 @@ const ACK_WAIT: Duration = Duration::from_millis(1500);
 pub struct VehicleState {
     /// The latest boot time it sent (ms).
     pub time_boot_ms: u32,
-    pub heartbeats: u64,
     pub armed: bool,
     pub custom_mode: u32,
     /// Height above home (GLOBAL_POSITION_INT), m.
@@ -57,15 +56,14 @@ pub struct VehicleState {
     pub params: Vec<(String, f32)>,
     /// Its STATUSTEXTs with the vehicle time they arrived at.
     pub statustexts: Vec<(u32, String)>,
-    /// Frames recorded.
-    pub frames: u64,
+    /// Its system id, from its first HEARTBEAT.
+    pub system_id: Option<u8>,
 }
 
 /// What the recording wrote when it stopped.
 #[derive(Debug, Clone)]
 pub struct Recorded {
     pub frames: u64,
-    pub last_boot_ms: u32,
 }
 
 type Recorder = Box<dyn Write + Send>;
@@ -103,14 +101,7 @@ impl GroundStation {
         let conn = Arc::new(conn);
         let (state_tx, state) = watch::channel(VehicleState::default());
         let (stop, stopped) = oneshot::channel();
-        let target = Arc::new(Mutex::new(None));
-        let reader = tokio::spawn(read_loop(
-            conn.clone(),
-            state_tx,
-            record,
-            stopped,
-            target.clone(),
-        ));
+        let reader = tokio::spawn(read_loop(conn.clone(), state_tx, record, stopped));
         let mut gs = GroundStation {
             conn,
             state,
@@ -121,13 +112,10 @@ impl GroundStation {
         gs.wait_for(
             "the autopilot's HEARTBEAT",
             timeout.saturating_sub(t0.elapsed()),
-            |s| s.heartbeats > 0,
+            |s| s.system_id.is_some(),
         )
         .await?;
-        gs.target_system = target
-            .lock()
-            .unwrap()
-            .context("HEARTBEAT seen without its system")?;
+        gs.target_system = gs.state.borrow().system_id.unwrap_or_default();
         Ok(gs)
     }
 
@@ -386,7 +374,6 @@ async fn read_loop(
     state: watch::Sender<VehicleState>,
     record: Recorder,
     mut stop: oneshot::Receiver<()>,
-    target: Arc<Mutex<Option<u8>>>,
 ) -> anyhow::Result<Recorded> {
     let mut tlog = TlogWriter::new(std::io::BufWriter::new(record));
     let start_us = SystemTime::now()
@@ -411,47 +398,30 @@ async fn read_loop(
         if raw.component_id() != AUTOPILOT {
             continue;
         }
-        let Ok(msg) = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) else {
+        let Ok(msg) = frame::message(&raw) else {
             continue;
         };
         // SITL boots at 0 when the link connects: the vehicle clock from
         // the recording's start.
         let stamp = start_us + u64::from(state.borrow().time_boot_ms) * 1000;
-        tlog.write_raw(stamp, raw_bytes(&raw))
+        tlog.write_raw(stamp, frame::bytes(&raw))
             .context("writing the recording")?;
         frames += 1;
-        if matches!(msg, MavMessage::HEARTBEAT(_)) {
-            let system = u8::try_from(raw.system_id()).unwrap_or(u8::MAX);
-            target.lock().unwrap().get_or_insert(system);
-        }
-        state.send_modify(|s| {
-            s.frames = frames;
-            book(s, &msg);
-        });
+        let system = u8::try_from(raw.system_id()).unwrap_or(u8::MAX);
+        state.send_modify(|s| book(s, system, &msg));
     }
     tlog.flush().context("writing the recording")?;
-    let last_boot_ms = state.borrow().time_boot_ms;
-    Ok(Recorded {
-        frames,
-        last_boot_ms,
-    })
+    Ok(Recorded { frames })
 }
 
-fn raw_bytes(raw: &MAVLinkMessageRaw) -> &[u8] {
-    match raw {
-        MAVLinkMessageRaw::V1(r) => r.raw_bytes(),
-        MAVLinkMessageRaw::V2(r) => r.raw_bytes(),
-    }
-}
-
-/// What one autopilot message says about the vehicle.
-fn book(s: &mut VehicleState, msg: &MavMessage) {
+/// What one autopilot message (from `system`) says about the vehicle.
+fn book(s: &mut VehicleState, system: u8, msg: &MavMessage) {
     if let Some(t) = boot_time_ms(msg) {
         s.time_boot_ms = s.time_boot_ms.max(t);
     }
     match msg {
         MavMessage::HEARTBEAT(hb) => {
-            s.heartbeats += 1;
+            s.system_id.get_or_insert(system);
             s.armed = heartbeat_armed(hb);
             s.custom_mode = hb.custom_mode;
         }

@@ -30,6 +30,8 @@ use mavlink::error::{MessageReadError, MessageWriteError};
 use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion};
 use tokio::net::UdpSocket;
 
+use super::frame;
+
 /// The largest UDP payload.
 const MAX_DATAGRAM: usize = 65_535;
 
@@ -105,17 +107,7 @@ impl DatagramConnection {
     /// The next frame, parsed.
     pub async fn try_recv(&self) -> Result<(MavHeader, MavMessage), MessageReadError> {
         let raw = self.recv_raw().await?;
-        let header = MavHeader {
-            system_id: raw.system_id(),
-            component_id: raw.component_id(),
-            sequence: raw.sequence(),
-        };
-        let msg = <MavMessage as mavlink::Message>::parse(
-            raw.version(),
-            raw.message_id(),
-            raw.payload(),
-        )?;
-        Ok((header, msg))
+        Ok((frame::header(&raw), frame::message(&raw)?))
     }
 
     /// Sends `msg` as MAVLink 2 with our next sequence number; `Ok(0)`
@@ -139,12 +131,8 @@ impl DatagramConnection {
 
     /// Sends a frame as it is (a signed one).
     pub async fn send_raw(&self, raw: &MAVLinkMessageRaw) -> Result<usize, MessageWriteError> {
-        let bytes = match raw {
-            MAVLinkMessageRaw::V1(r) => r.raw_bytes(),
-            MAVLinkMessageRaw::V2(r) => r.raw_bytes(),
-        };
         match self.peer() {
-            Some(peer) => self.send_to(bytes, peer).await,
+            Some(peer) => self.send_to(frame::bytes(raw), peer).await,
             None => Ok(0),
         }
     }

@@ -37,6 +37,7 @@ pub mod config;
 pub mod counters;
 pub mod datagram;
 pub mod endpoint;
+pub mod frame;
 pub mod identity;
 pub mod sequence_gaps;
 pub mod signing;

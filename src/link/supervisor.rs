@@ -12,13 +12,14 @@ use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::{MessageReadError, MessageWriteError};
-use mavlink::{MAVLinkMessageRaw, MavHeader, Message};
+use mavlink::{MAVLinkMessageRaw, MavHeader};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 use tracing::{debug, info, warn};
 
 use super::backoff::Backoff;
 use super::counters::{Counter, LinkCounters};
+use super::frame;
 use super::transport::{Connection, Transport};
 
 /// What a side did with a frame.
@@ -349,12 +350,8 @@ async fn read_loop<S: LinkSide>(
                 up.send_if_modified(|up| !std::mem::replace(up, true));
                 // Frames come whole (good CRC) and are decoded here, so the
                 // side also gets the bytes: their signature.
-                let header = MavHeader {
-                    system_id: raw.system_id(),
-                    component_id: raw.component_id(),
-                    sequence: raw.sequence(),
-                };
-                match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+                let header = frame::header(&raw);
+                match frame::message(&raw) {
                     Ok(message) => {
                         c.received.inc();
                         match side.frame(header, message, raw).await {

@@ -254,11 +254,7 @@ mod tests {
             for m in [&att, &hb] {
                 let p = packet(v, m);
                 let raw = to_raw(&p).unwrap();
-                let bytes = match &raw {
-                    MAVLinkMessageRaw::V1(r) => r.raw_bytes().to_vec(),
-                    MAVLinkMessageRaw::V2(r) => r.raw_bytes().to_vec(),
-                };
-                assert_eq!(bytes, p);
+                assert_eq!(crate::link::frame::bytes(&raw), &p[..]);
             }
         }
         let p = packet(MavlinkVersion::V2, &att);
