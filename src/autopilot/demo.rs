@@ -22,10 +22,11 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 
 use super::fault_relay::FaultRelay;
+use super::fault_schedule::FaultSchedule;
 use super::flight_plan::FlightPlan;
 use super::ground_station::GroundStation;
 use super::scripted_flight::{self, FlightHooks};
-use super::sim_fault::sim_param_for;
+use super::sim_fault::{sim_param_for, SimFault};
 use super::sitl::Sitl;
 use crate::diagnosis::status::StatusReport;
 use crate::faults::FaultSpec;
@@ -71,8 +72,8 @@ struct DemoFaults<'a> {
     faults: &'a [FaultSpec],
     tick_hz: f64,
     armed_ms: u32,
-    /// (spec index, parameter, value, set, cleared)
-    sim: Vec<(usize, String, f32, bool, bool)>,
+    /// The faults ArduPilot makes, on the flight clock.
+    sim: FaultSchedule,
     injections: Vec<(FaultSpec, Injection)>,
     sized: bool,
     texts_seen: usize,
@@ -87,7 +88,7 @@ impl DemoFaults<'_> {
     fn size(&mut self, say: &mut dyn FnMut(&str)) -> anyhow::Result<()> {
         let std = self.relay.healthy_std(self.tick_hz)?;
         let mut fields = Vec::new();
-        for (i, f) in self.faults.iter().enumerate() {
+        for f in self.faults {
             match sim_param_for(f, std[f.var.index()]) {
                 Some((param, value)) => {
                     say(&format!(
@@ -96,7 +97,12 @@ impl DemoFaults<'_> {
                     ));
                     self.injections
                         .push((f.clone(), Injection::SimParam(param.clone(), value)));
-                    self.sim.push((i, param, value, false, false));
+                    self.sim.planned.push(SimFault {
+                        param,
+                        value,
+                        at_s: f.onset_s,
+                        for_s: f.duration_s,
+                    });
                 }
                 None => {
                     self.injections.push((f.clone(), Injection::Fields));
@@ -139,17 +145,8 @@ impl FlightHooks for DemoFaults<'_> {
         if !self.sized && t >= first - MEASURE_BEFORE_S {
             self.size(say)?;
         }
-        for k in 0..self.sim.len() {
-            let (i, param, value, set, cleared) = self.sim[k].clone();
-            let spec = &self.faults[i];
-            if !set && spec.is_active(t) {
-                gs.set_param(&param, value).await?;
-                self.sim[k].3 = true;
-            } else if set && !cleared && t >= spec.end_s() {
-                gs.set_param(&param, 0.0).await?;
-                self.sim[k].4 = true;
-            }
-        }
+        // The timeline already shows each injection: the schedule is quiet.
+        self.sim.set_due(gs, self.armed_ms, &mut |_| {}).await?;
         let texts = gs.state().statustexts;
         for (ms, text) in &texts[self.texts_seen..] {
             let s = (f64::from(*ms) - f64::from(self.armed_ms)) / 1000.0;
@@ -208,7 +205,7 @@ where
         faults: &plan.faults,
         tick_hz: plan.tick_hz,
         armed_ms: u32::MAX,
-        sim: Vec::new(),
+        sim: FaultSchedule::default(),
         injections: Vec::new(),
         sized: false,
         texts_seen: 0,

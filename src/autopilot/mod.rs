@@ -7,6 +7,7 @@
 
 pub mod demo;
 pub mod fault_relay;
+pub mod fault_schedule;
 pub mod fault_score;
 pub mod flight_plan;
 pub mod ground_station;

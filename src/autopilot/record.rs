@@ -17,9 +17,10 @@ use std::time::Duration;
 
 use anyhow::Context;
 
+use super::fault_schedule::{FaultFlown, FaultSchedule};
 use super::flight_plan::FlightPlan;
 use super::ground_station::GroundStation;
-use super::scripted_flight::{self, secs, FlightHooks};
+use super::scripted_flight::{self, FlightHooks};
 use super::sidecar::{self, FaultRecord, Note, Sidecar};
 use super::sim_fault::SimFault;
 use super::sitl::Sitl;
@@ -34,15 +35,6 @@ pub struct RecordPlan {
     pub airborne_s: f64,
     pub faults: Vec<SimFault>,
     pub out: PathBuf,
-}
-
-/// A fault as it was flown.
-#[derive(Debug, Clone)]
-pub struct FaultFlown {
-    pub fault: SimFault,
-    /// Vehicle time just before the PARAM_SET (ms).
-    pub set_ms: u32,
-    pub cleared_ms: Option<u32>,
 }
 
 /// What was recorded.
@@ -70,43 +62,32 @@ pub async fn record(plan: &RecordPlan, say: &mut dyn FnMut(&str)) -> anyhow::Res
         File::create(&plan.out).with_context(|| format!("creating {}", plan.out.display()))?;
     let url = format!("tcpout:127.0.0.1:{}", sitl.serial0_port());
     let mut gs = GroundStation::connect(&url, Box::new(out), Duration::from_secs(30)).await?;
-    let mut faults = SimFaults {
-        planned: &plan.faults,
-        flown: Vec::new(),
-    };
-    let result = scripted_flight::fly(&mut gs, &flight, plan.speedup, &mut faults, say)
-        .await
-        .map(|f| RecordSummary {
-            frames: 0,
-            armed_ms: f.armed_ms,
-            takeoff_ms: f.takeoff_ms,
-            landed_ms: f.landed_ms,
-            faults: faults.flown,
-            statustexts: Vec::new(),
-        });
-    let texts = gs.state().statustexts;
+    let mut faults = FaultSchedule::new(plan.faults.clone());
+    let result = scripted_flight::fly(&mut gs, &flight, plan.speedup, &mut faults, say).await;
+    let statustexts = gs.state().statustexts;
     let recorded = gs.close().await?;
     drop(sitl);
-    let mut summary = result.with_context(|| {
-        let last: Vec<_> = texts.iter().rev().take(5).map(|(_, t)| t).collect();
+    let flown = result.with_context(|| {
+        let last: Vec<_> = statustexts.iter().rev().take(5).map(|(_, t)| t).collect();
         format!(
             "the flight of seed {} failed (the autopilot last said {last:?})",
             plan.seed
         )
     })?;
-    summary.frames = recorded.frames;
-    summary.statustexts = texts;
+    let summary = RecordSummary {
+        frames: recorded.frames,
+        armed_ms: flown.armed_ms,
+        takeoff_ms: flown.takeoff_ms,
+        landed_ms: flown.landed_ms,
+        faults: faults.flown,
+        statustexts,
+    };
     write_sidecar(plan, &flight, &summary)?;
     Ok(summary)
 }
 
-/// The SIM_ faults of a recording, set and cleared on the take-off clock.
-struct SimFaults<'a> {
-    planned: &'a [SimFault],
-    flown: Vec<FaultFlown>,
-}
-
-impl FlightHooks for SimFaults<'_> {
+/// A recording's SIM_ faults, on the take-off clock.
+impl FlightHooks for FaultSchedule {
     async fn armed(
         &mut self,
         _: &mut GroundStation,
@@ -116,38 +97,13 @@ impl FlightHooks for SimFaults<'_> {
         Ok(())
     }
 
-    /// Sets the faults that are due and clears the ones that are over.
     async fn step(
         &mut self,
         gs: &mut GroundStation,
         takeoff_ms: u32,
         say: &mut dyn FnMut(&str),
     ) -> anyhow::Result<()> {
-        let since_s = secs(gs.now_ms().saturating_sub(takeoff_ms));
-        for fault in self.planned {
-            match self.flown.iter_mut().find(|f| f.fault == *fault) {
-                None if since_s >= fault.at_s => {
-                    let set_ms = gs.set_param(&fault.param, fault.value).await?;
-                    say(&format!("{fault} set at {:.1} s", secs(set_ms)));
-                    self.flown.push(FaultFlown {
-                        fault: fault.clone(),
-                        set_ms,
-                        cleared_ms: None,
-                    });
-                }
-                Some(f) if f.cleared_ms.is_none() => {
-                    if let Some(d) = fault.for_s {
-                        if since_s >= fault.at_s + d {
-                            let t = gs.set_param(&fault.param, 0.0).await?;
-                            say(&format!("{} cleared at {:.1} s", fault.param, secs(t)));
-                            f.cleared_ms = Some(t);
-                        }
-                    }
-                }
-                _ => {}
-            }
-        }
-        Ok(())
+        self.set_due(gs, takeoff_ms, say).await
     }
 }
 
